@@ -1,0 +1,38 @@
+# Two commands for a newcomer: `make demo` and `make test`. Each creates or updates .venv itself.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+# torch/torchvision pinned to the builds this project is tested with; override on a Jetson,
+# e.g. `make demo TORCH_SPEC=` to keep the NVIDIA wheels already installed.
+TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint fmt clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	@if [ -n "$(TORCH_SPEC)" ]; then $(BIN)/python -m pip install -q $(TORCH_SPEC); fi
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	@# ultralytics pulls the GUI build of OpenCV, which needs libGL; the headless build replaces it.
+	$(BIN)/python -m pip uninstall -q -y opencv-python >/dev/null 2>&1 || true
+	$(BIN)/python -m pip install -q --force-reinstall --no-deps "opencv-python-headless>=4.8"
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/rrmon demo
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/python -m pytest -n 2
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+fmt: $(STAMP)
+	$(BIN)/ruff format src tests benchmarks
+	$(BIN)/ruff check --fix src tests benchmarks
+
+clean:
+	rm -rf $(VENV) demo-output

@@ -1,0 +1,242 @@
+"""Configuration: every constant of the method in one place, profiles as data.
+
+The defaults below are the paper's constants (each field cites its section). A platform
+profile (``profiles/<platform>.yaml``, shipped in the package) sets what differs between
+robots: the cameras it carries, how it chooses among them (paper §III-A) and its SQI
+thresholds (paper Table "Modality-Specific SQI Threshold Configuration"). A user file
+given with ``--config`` overrides any field; unknown keys, wrong types and out-of-range
+values are reported with the field's name before any work starts.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from rrmon.errors import ConfigError
+
+
+class Modality(StrEnum):
+    """The four sensing modalities of paper §III-A."""
+
+    RGB = "rgb"
+    NIR = "nir"
+    THERMAL = "thermal"
+    LOWLIGHT = "lowlight"
+
+
+PLATFORMS = ("generic", "spot", "vision60", "husky")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Thresholds(_Strict):
+    """Hard gates and acceptance level of one modality (paper Table III, §III-D)."""
+
+    sqi_min: float = Field(ge=0.0, le=1.0, description="accept when SQI >= this")
+    flatness_max: float = Field(gt=0.0, le=1.0, description="reject unless SF < this")
+    prominence_min: float = Field(ge=1.0, le=100.0, description="reject unless P > this")
+
+
+class Selection(_Strict):
+    """Brightness-adaptive modality selection (paper §III-A).
+
+    ``B > rgb_min_brightness`` selects RGB on every platform. Below it the platform's
+    ``dim`` modality is used, and below ``dark_max_brightness`` its ``dark`` modality
+    ("near-complete darkness" on SPOT; the paper gives no number, 15 is our choice).
+    """
+
+    rgb_min_brightness: float = Field(default=60.0, ge=0.0, le=255.0)
+    dark_max_brightness: float = Field(default=15.0, ge=0.0, le=255.0)
+    dim: Modality | None = None
+    dark: Modality | None = None
+    hysteresis: float = Field(
+        default=8.0, ge=0.0, le=100.0, description="brightness margin for live switching"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Selection:
+        if self.dark_max_brightness > self.rgb_min_brightness:
+            raise ValueError("dark_max_brightness must not exceed rgb_min_brightness")
+        return self
+
+
+class SignalConfig(_Strict):
+    """Signal extraction and filtering (paper §III-C)."""
+
+    discard_frames: int = Field(default=30, ge=0, le=10_000)
+    grid_size: int = Field(default=8, ge=1, le=32, description="grid_size² points (64)")
+    block_px: int = Field(default=20, ge=1, le=200, description="block side in pixels")
+    band_bpm: tuple[float, float] = (8.0, 35.0)
+    filter_order: int = Field(default=5, ge=1, le=10)
+    top_k: int = Field(default=10, ge=1, le=1024)
+
+    @model_validator(mode="after")
+    def _band(self) -> SignalConfig:
+        lo, hi = self.band_bpm
+        if not 1.0 <= lo < hi <= 120.0:
+            raise ValueError("band_bpm must be (low, high) with 1 <= low < high <= 120")
+        return self
+
+
+class WindowConfig(_Strict):
+    """Sliding windows and the spectral estimate behind the SQI (paper §III-D).
+
+    ``history_s`` of earlier samples are filtered together with each window and then
+    dropped, so a live monitor and an offline run filter exactly the same samples.
+    ``welch_segment_s`` and ``nfft`` set the Welch estimate; the paper names Welch but
+    not its parameters.
+    """
+
+    window_s: float = Field(default=15.0, ge=4.0, le=600.0)
+    step_s: float = Field(default=5.0, ge=0.5, le=600.0)
+    history_s: float = Field(default=10.0, ge=0.0, le=600.0)
+    welch_segment_s: float = Field(default=10.0, ge=2.0, le=600.0)
+    nfft: int = Field(default=2048, ge=64, le=1 << 16)
+    max_gap_s: float = Field(default=1.0, gt=0.0, le=60.0)
+    min_fps: float = Field(default=5.0, gt=0.0, le=1000.0)
+
+
+class SqiConfig(_Strict):
+    """Weights of paper Eq. (3): SQI = w_f(1-SF) + w_p·min(1, P/p_scale) + w_a·R_ac."""
+
+    w_flatness: float = Field(default=0.3, ge=0.0, le=1.0)
+    w_prominence: float = Field(default=0.4, ge=0.0, le=1.0)
+    w_autocorr: float = Field(default=0.3, ge=0.0, le=1.0)
+    prominence_scale: float = Field(default=10.0, gt=0.0, le=1000.0)
+    spectrum: Literal["topk", "top1"] = Field(
+        default="topk", description="top1 = the paper's single strongest signal; see rrmon.sqi"
+    )
+    min_coverage: float = Field(
+        default=0.5, ge=0.0, le=1.0, description="0 = paper only; see rrmon.sqi.coverage"
+    )
+
+
+class RateConfig(_Strict):
+    """Window rate and harmonic disambiguation (paper §III-E)."""
+
+    harmonic_power_ratio: float = Field(default=0.3, gt=0.0, le=1.0)
+    cross_window_tolerance: float = Field(
+        default=0.15, gt=0.0, le=0.5, description="relative tolerance of the ≈2×/≈3× test"
+    )
+    cross_window_support: float = Field(
+        default=0.1, ge=0.0, le=1.0, description="subharmonic power needed, share of peak"
+    )
+    horizon_s: float = Field(default=60.0, gt=0.0, le=86_400.0, description="live rolling RR")
+
+
+class PoseConfig(_Strict):
+    """Person and keypoint detection (paper §III-B)."""
+
+    model: str | None = Field(default=None, description="path or name; None = bundled n")
+    device: str = "cpu"
+    imgsz: int = Field(default=640, ge=32, le=4096)
+    min_person_conf: float = Field(default=0.25, ge=0.0, le=1.0)
+    min_keypoint_conf: float = Field(default=0.3, ge=0.0, le=1.0)
+    redetect_s: float = Field(default=10.0, ge=0.0, le=3600.0, description="0 = never")
+    roi_move_iou: float = Field(
+        default=0.5, ge=0.0, le=1.0, description="re-anchor the ROI when IoU falls below"
+    )
+    chest_fraction: float = Field(
+        default=0.6, gt=0.1, le=1.0, description="share of shoulder→hip span that is chest"
+    )
+    lateral_margin: float = Field(default=0.1, ge=0.0, le=1.0)
+    torso_ratio: float = Field(
+        default=1.3, gt=0.2, le=5.0, description="shoulder→hip length / shoulder width"
+    )
+
+
+class Profile(_Strict):
+    """Everything that parameterises one run: platform, cameras, thresholds, method."""
+
+    platform: str = "generic"
+    description: str = ""
+    modalities: tuple[Modality, ...] = tuple(Modality)
+    selection: Selection = Selection()
+    thresholds: dict[Modality, Thresholds]
+    signal: SignalConfig = SignalConfig()
+    window: WindowConfig = WindowConfig()
+    sqi: SqiConfig = SqiConfig()
+    rate: RateConfig = RateConfig()
+    pose: PoseConfig = PoseConfig()
+
+    @model_validator(mode="after")
+    def _complete(self) -> Profile:
+        missing = [m.value for m in self.modalities if m not in self.thresholds]
+        if missing:
+            raise ValueError(f"thresholds missing for modalities: {', '.join(missing)}")
+        return self
+
+    def thresholds_for(self, modality: Modality) -> Thresholds:
+        """The SQI gates for ``modality`` on this platform."""
+        if modality not in self.thresholds:
+            raise ConfigError(
+                f"platform '{self.platform}' has no thresholds for modality '{modality}'"
+            )
+        return self.thresholds[modality]
+
+
+def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_yaml(text: str, origin: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{origin}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{origin}: expected a mapping of settings at the top level")
+    return data
+
+
+def _describe(exc: ValidationError, origin: str) -> str:
+    lines = []
+    for err in exc.errors():
+        field = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown setting"
+        lines.append(f"{field}: {msg}")
+    return f"{origin}: " + "; ".join(lines)
+
+
+def load_profile(
+    platform: str = "generic",
+    config_file: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> Profile:
+    """Load a platform profile, then apply a user YAML file and explicit overrides.
+
+    Raises ``ConfigError`` naming the offending field and the allowed values.
+    """
+    if platform not in PLATFORMS:
+        raise ConfigError(f"unknown platform '{platform}'; choose one of {', '.join(PLATFORMS)}")
+    text = resources.files("rrmon.profiles").joinpath(f"{platform}.yaml").read_text()
+    data = _read_yaml(text, f"profile {platform}")
+    origin = f"profile {platform}"
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ConfigError(f"{path}: configuration file not found")
+        data = _deep_merge(data, _read_yaml(path.read_text(), str(path)))
+        origin = str(path)
+    if overrides:
+        data = _deep_merge(data, overrides)
+    try:
+        return Profile.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_describe(exc, origin)) from None

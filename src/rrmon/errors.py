@@ -1,0 +1,45 @@
+"""Errors a user can cause, each with the exit code the command line returns.
+
+Exit codes (documented in the README):
+  0  the analysis ran, whatever its status
+  2  usage or configuration error
+  3  unreadable or unusable input
+  4  internal error (a bug: please report it)
+"""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_INPUT = 3
+EXIT_INTERNAL = 4
+
+
+class RrmonError(Exception):
+    """Base class: a problem a person can fix, with a message written for them."""
+
+    exit_code = EXIT_INTERNAL
+
+
+class ConfigError(RrmonError):
+    """A configuration file or option is wrong (unknown key, wrong type, out of range)."""
+
+    exit_code = EXIT_USAGE
+
+
+class UsageError(RrmonError):
+    """Command-line arguments that do not fit together."""
+
+    exit_code = EXIT_USAGE
+
+
+class InputError(RrmonError):
+    """An input file, stream or topic cannot be read or holds no usable video."""
+
+    exit_code = EXIT_INPUT
+
+
+class PoseModelError(RrmonError):
+    """The pose model cannot be found or loaded."""
+
+    exit_code = EXIT_USAGE

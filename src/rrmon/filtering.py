@@ -1,0 +1,79 @@
+"""Resampling, Butterworth band-pass and energy ranking (paper §III-C, Eq. (1)).
+
+Pure functions on numpy arrays: samples in, filtered samples out, ``fs`` explicit.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import signal
+
+
+def resample_uniform(
+    t: np.ndarray, x: np.ndarray, fs: float, t_start: float, t_end: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Linearly interpolate irregular samples onto a uniform grid.
+
+    Parameters
+    ----------
+    t : (n,) strictly increasing sample times in seconds.
+    x : (n, c) sample values, one column per grid point.
+    fs : grid rate in Hz.
+    t_start, t_end : the grid covers ``[t_start, t_end]``.
+
+    Returns
+    -------
+    (m,) grid times and (m, c) values. Container timestamps, dropped frames and
+    variable frame rates all end here, so every later stage sees a uniform rate.
+    """
+    n = int(np.floor((t_end - t_start) * fs + 1e-9)) + 1
+    grid = t_start + np.arange(n) / fs
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1:
+        return grid, np.interp(grid, t, x)
+    # searchsorted once, then one vectorised lerp over all columns
+    idx = np.clip(np.searchsorted(t, grid) - 1, 0, len(t) - 2)
+    t0, t1 = t[idx], t[idx + 1]
+    w = np.clip((grid - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[:, None]
+    return grid, x[idx] * (1.0 - w) + x[idx + 1] * w
+
+
+@lru_cache(maxsize=64)
+def bandpass_sos(fs: float, band_bpm: tuple[float, float], order: int) -> np.ndarray:
+    """Second-order sections of the order-``order`` Butterworth band-pass (paper §III-C).
+
+    The SOS form stays stable for this narrow, low band at 10–60 fps where the b/a
+    polynomial form does not.
+    """
+    low, high = band_bpm[0] / 60.0, band_bpm[1] / 60.0
+    high = min(high, 0.45 * fs)  # keep the upper edge below Nyquist at very low rates
+    return signal.butter(order, [low, high], btype="bandpass", fs=fs, output="sos")
+
+
+def bandpass(x: np.ndarray, fs: float, band_bpm: tuple[float, float], order: int) -> np.ndarray:
+    """Zero-phase band-pass along axis 0 (``sosfiltfilt``), NaN-free for finite input.
+
+    Signals shorter than the filter's default padding are padded by as much as they allow.
+    """
+    sos = bandpass_sos(fs, tuple(band_bpm), order)
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean(axis=0, keepdims=True)
+    padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
+    if padlen < 1:
+        return np.zeros_like(x)
+    return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
+
+
+def energy(x: np.ndarray) -> np.ndarray:
+    """E_i = Σ_t x_i(t)² for each column of ``x`` (paper Eq. (1))."""
+    return np.einsum("ij,ij->j", x, x) if x.ndim == 2 else np.array([float(x @ x)])
+
+
+def top_k_by_energy(x: np.ndarray, k: int) -> np.ndarray:
+    """Column indices of the ``k`` highest-energy signals, strongest first (paper §III-C)."""
+    e = energy(x)
+    k = min(k, e.size)
+    order = np.argsort(-e, kind="stable")
+    return order[:k]

@@ -1,0 +1,147 @@
+"""Frames: what every source yields and the engine consumes (paper §III-A, acquisition).
+
+A frame is a timestamp in seconds from the source's own clock (container PTS, ROS
+``header.stamp``) and an image. Two implementations share one small interface:
+
+* ``ArrayFrame`` wraps an H×W×3 RGB or H×W gray array (cameras, ROS messages, tests);
+* ``YuvFrame`` keeps a decoder's Y, U, V planes and converts only the pixels asked for,
+  so the per-frame cost of a 1080p video is a crop, not a full colour conversion.
+
+``region(channel, box)`` is the only per-frame accessor the signal stage uses: the green
+channel for RGB, or mean intensity for thermal, low-light and NIR (paper §III-C).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+
+Channel = Literal["green", "gray"]
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1 in pixels, exclusive upper bounds
+
+
+class Frame(Protocol):
+    """A timestamped image; see the module docstring."""
+
+    t: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width) in pixels."""
+        ...
+
+    def region(self, channel: Channel, box: Box) -> np.ndarray:
+        """The channel's pixels inside ``box`` as a 2-D float32 array."""
+        ...
+
+    def rgb(self) -> np.ndarray:
+        """The whole image as H×W×3 uint8 RGB (pose detection, figures)."""
+        ...
+
+    def brightness(self) -> float:
+        """Mean gray level of the whole image on a 0–255 scale (paper §III-A, B)."""
+        ...
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    """Scale any numeric image to uint8 for display and pose; non-finite values become 0."""
+    if image.dtype == np.uint8:
+        return image
+    img = np.nan_to_num(image.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    if image.dtype == np.uint16:
+        img = img / 257.0
+    elif img.size and img.max() <= 1.0 and img.min() >= 0.0:
+        img = img * 255.0
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True, slots=True)
+class ArrayFrame:
+    """A frame backed by an RGB (H×W×3) or gray (H×W) numpy array of any numeric type."""
+
+    t: float
+    image: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.image.ndim not in (2, 3) or (self.image.ndim == 3 and self.image.shape[2] != 3):
+            raise ValueError(f"frame image must be H×W or H×W×3, got {self.image.shape}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape[0], self.image.shape[1]
+
+    def _scale(self) -> float:
+        return 1.0 / 257.0 if self.image.dtype == np.uint16 else 1.0
+
+    def region(self, channel: Channel, box: Box) -> np.ndarray:
+        x0, y0, x1, y1 = box
+        crop = self.image[y0:y1, x0:x1]
+        if crop.ndim == 3:
+            crop = crop[..., 1] if channel == "green" else crop.mean(axis=2)
+        out = crop.astype(np.float32) * self._scale()
+        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0, copy=False)
+
+    def rgb(self) -> np.ndarray:
+        img = _to_uint8(self.image)
+        return img if img.ndim == 3 else np.repeat(img[..., None], 3, axis=2)
+
+    def brightness(self) -> float:
+        img = _to_uint8(self.image)
+        return float(img.mean())
+
+
+# BT.601 chroma weights of G = luma - b·(Cb-128) - c·(Cr-128), limited and full range.
+_G_LIMITED = (0.391762, 0.812968)
+_G_FULL = (0.344136, 0.714136)
+
+
+@dataclass(frozen=True, slots=True)
+class YuvFrame:
+    """A frame kept as planar 4:2:0 Y, U, V arrays straight from the decoder."""
+
+    t: float
+    y: np.ndarray  # H×W uint8
+    u: np.ndarray  # ceil(H/2)×ceil(W/2) uint8
+    v: np.ndarray
+    full_range: bool = False
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.y.shape[0], self.y.shape[1]
+
+    def _luma_scale(self) -> tuple[float, float]:
+        return (1.0, 0.0) if self.full_range else (255.0 / 219.0, 16.0)
+
+    def region(self, channel: Channel, box: Box) -> np.ndarray:
+        x0, y0, x1, y1 = box
+        gain, offset = self._luma_scale()
+        luma = (self.y[y0:y1, x0:x1].astype(np.float32) - offset) * gain
+        if channel == "gray":
+            return luma
+        b, c = _G_FULL if self.full_range else _G_LIMITED
+        # chroma is subsampled 2×2: take the chroma sample of each pixel by index
+        rows = np.arange(y0, y1) // 2
+        cols = np.arange(x0, x1) // 2
+        cb = self.u[rows[:, None], cols[None, :]].astype(np.float32) - 128.0
+        cr = self.v[rows[:, None], cols[None, :]].astype(np.float32) - 128.0
+        return luma - b * cb - c * cr
+
+    def rgb(self) -> np.ndarray:
+        import cv2
+
+        h, w = self.shape
+        u = cv2.resize(self.u, (w, h), interpolation=cv2.INTER_NEAREST)
+        v = cv2.resize(self.v, (w, h), interpolation=cv2.INTER_NEAREST)
+        ycrcb = np.dstack([self.y, v, u])
+        if not self.full_range:
+            ycrcb = ycrcb.astype(np.float32)
+            ycrcb[..., 0] = (ycrcb[..., 0] - 16.0) * (255.0 / 219.0)
+            ycrcb[..., 1:] = (ycrcb[..., 1:] - 128.0) * (255.0 / 224.0) + 128.0
+            ycrcb = np.clip(ycrcb, 0, 255).astype(np.uint8)
+        return cv2.cvtColor(ycrcb, cv2.COLOR_YCrCb2RGB)
+
+    def brightness(self) -> float:
+        gain, offset = self._luma_scale()
+        return float(np.clip((self.y.mean() - offset) * gain, 0.0, 255.0))

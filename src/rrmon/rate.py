@@ -1,0 +1,151 @@
+"""Respiratory rate of a window and harmonic disambiguation (paper §III-E).
+
+Per window: an FFT estimate and an autocorrelation estimate from each retained signal,
+median-voted; then the subharmonic tests at f/2 and f/3; then, across windows, the
+≈2×/≈3× consistency check against the preceding accepted windows. All pure functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from rrmon.sqi import Spectrum, znorm
+
+
+@dataclass(frozen=True, slots=True)
+class RateEstimate:
+    """A window's rate in BPM, and which harmonic correction (if any) produced it."""
+
+    rr_bpm: float
+    correction: str  # "", "f/2", "f/3", "cross_window_2x", "cross_window_3x"
+    votes: int
+
+
+def _parabolic(y: np.ndarray, i: int) -> float:
+    """Sub-sample offset of the extremum at ``i`` from a parabola through its neighbours."""
+    if 0 < i < len(y) - 1:
+        a, b, c = y[i - 1], y[i], y[i + 1]
+        denom = a - 2 * b + c
+        if denom != 0:
+            return float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5))
+    return 0.0
+
+
+def fft_rate(x: np.ndarray, fs: float, band_bpm: tuple[float, float], nfft: int) -> float | None:
+    """Dominant in-band frequency of one signal in BPM (Hann, zero-padded, interpolated)."""
+    n = len(x)
+    if n < 4 or not np.any(x):
+        return None
+    nfft = max(nfft, n)
+    spec = np.abs(np.fft.rfft(znorm(x) * np.hanning(n), n=nfft)) ** 2
+    f = np.fft.rfftfreq(nfft, d=1.0 / fs)
+    m = np.flatnonzero((f >= band_bpm[0] / 60.0) & (f <= band_bpm[1] / 60.0))
+    if m.size == 0:
+        return None
+    i = int(np.argmax(spec[m]))
+    f_peak = f[m[i]] + _parabolic(spec[m], i) * (f[1] - f[0])
+    return float(60.0 * f_peak)
+
+
+def acf_rate(x: np.ndarray, fs: float, band_bpm: tuple[float, float]) -> float | None:
+    """Rate in BPM from the highest autocorrelation peak at a lag inside the band."""
+    n = len(x)
+    z = znorm(x)
+    if n < 4 or not np.any(z):
+        return None
+    ac = signal.correlate(z, z, mode="full", method="fft")[n - 1 :]
+    ac = ac / ac[0]
+    lo = int(np.floor(fs * 60.0 / band_bpm[1]))
+    hi = min(int(np.ceil(fs * 60.0 / band_bpm[0])) + 1, n - 1)
+    if hi - lo < 3:
+        return None
+    peaks, _ = signal.find_peaks(ac[: hi + 1])
+    peaks = peaks[(peaks >= lo) & (peaks <= hi)]
+    if peaks.size == 0:
+        return None
+    i = int(peaks[np.argmax(ac[peaks])])
+    lag = (i + _parabolic(ac, i)) / fs
+    return float(60.0 / lag) if lag > 0 else None
+
+
+def subharmonic_correction(
+    f_hz: float, spec: Spectrum, ratio: float, resolution_hz: float
+) -> tuple[float, str]:
+    """Move ``f`` to f/2 (then f/3) when that subharmonic carries > ``ratio`` of the power.
+
+    Only subharmonics inside the band are considered (paper §III-E). The power at a
+    subharmonic is read as the largest PSD value within half a raw bin of it, so a
+    spectral peak there counts and the slope of the main lobe does not.
+    """
+    if spec.power.size == 0:
+        return f_hz, ""
+    p_dom = spec.power_near(f_hz, resolution_hz / 2)
+    for k, label in ((2, "f/2"), (3, "f/3")):
+        sub = f_hz / k
+        if sub < spec.f[0]:
+            continue
+        p_sub = spec.power_near(sub, resolution_hz / 2)
+        local = spec.power_near(sub, resolution_hz) <= p_sub * (1 + 1e-9)
+        if p_dom > 0 and p_sub > ratio * p_dom and local:
+            return sub, label
+    return f_hz, ""
+
+
+def window_rate(
+    filtered: np.ndarray,
+    fs: float,
+    band_bpm: tuple[float, float],
+    spec: Spectrum,
+    *,
+    nfft: int,
+    harmonic_ratio: float,
+) -> RateEstimate | None:
+    """Median vote of FFT and autocorrelation estimates over the retained signals.
+
+    ``filtered`` is (n, k). Returns None when no signal yields an in-band estimate.
+    """
+    if filtered.ndim == 1:
+        filtered = filtered[:, None]
+    votes = []
+    for col in filtered.T:
+        for est in (fft_rate(col, fs, band_bpm, nfft), acf_rate(col, fs, band_bpm)):
+            if est is not None and band_bpm[0] <= est <= band_bpm[1]:
+                votes.append(est)
+    if not votes:
+        return None
+    f_hz = float(np.median(votes)) / 60.0
+    resolution = fs / filtered.shape[0]
+    f_hz, label = subharmonic_correction(f_hz, spec, harmonic_ratio, resolution)
+    return RateEstimate(rr_bpm=60.0 * f_hz, correction=label, votes=len(votes))
+
+
+def cross_window_check(
+    rr_bpm: float,
+    previous_bpm: list[float],
+    spec: Spectrum,
+    *,
+    tolerance: float,
+    support: float,
+    resolution_hz: float,
+) -> tuple[float, str]:
+    """Correct a ≈2× or ≈3× outlier against the preceding accepted windows (paper §III-E).
+
+    ``previous_bpm`` are the rates of the last accepted windows (causal, so live and
+    offline runs agree). The correction is applied only when the window's own spectrum
+    has at least ``support`` × its peak power at the subharmonic.
+    """
+    if not previous_bpm or spec.power.size == 0:
+        return rr_bpm, ""
+    ref = float(np.median(previous_bpm))
+    p_peak = float(spec.power.max())
+    for k, label in ((2, "cross_window_2x"), (3, "cross_window_3x")):
+        if abs(rr_bpm / (k * ref) - 1.0) <= tolerance:
+            sub = rr_bpm / k
+            if sub / 60.0 >= spec.f[0] and spec.power_near(sub / 60.0, resolution_hz / 2) >= (
+                support * p_peak
+            ):
+                return sub, label
+    return rr_bpm, ""

@@ -1,0 +1,160 @@
+"""Keypoint-guided chest ROI and its 8×8 grid of 20×20 blocks (paper §III-B, §III-C).
+
+The chest is the upper ``chest_fraction`` of the quadrilateral spanned by the shoulders
+and hips, so the region follows the thorax whether the subject stands, sits, leans or
+lies. Field footage loses keypoints; the ROI is still estimated when
+
+* both hips are hidden (seated behind a desk, a webcam framing head and shoulders):
+  the torso axis is taken perpendicular to the shoulder line, away from the face, with
+  length ``torso_ratio`` × shoulder width;
+* one shoulder or one hip is hidden: the missing midpoint is mirrored from the other
+  side, or the region is centred on the visible shoulder→hip line.
+
+A torso so foreshortened that the quadrilateral degenerates (a lying subject seen from a
+low camera far away, paper §V-B) is reported as a keypoint-alignment failure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrmon.config import PoseConfig
+from rrmon.frames import Box
+from rrmon.pose import Person
+
+MIN_ASPECT = 0.15  # below this width/length ratio the keypoints no longer span a torso
+
+
+@dataclass(frozen=True, slots=True)
+class ChestRoi:
+    """A chest region in pixels, the keypoints it came from and how it was built."""
+
+    box: Box
+    keypoints_used: tuple[str, ...]
+    method: str
+
+
+@dataclass(frozen=True, slots=True)
+class RoiFailure:
+    """Why no chest ROI could be built: ``stage`` is pose_detection or keypoint_alignment."""
+
+    stage: str
+    detail: str
+
+
+def _perpendicular_down(
+    s_mid: np.ndarray, shoulder_vec: np.ndarray, person: Person, min_conf: float
+) -> np.ndarray:
+    """Unit vector perpendicular to the shoulder line, pointing away from the face."""
+    n = np.array([-shoulder_vec[1], shoulder_vec[0]])
+    n = n / (np.linalg.norm(n) + 1e-12)
+    face = [
+        p for k in ("nose", "left_eye", "right_eye") if (p := person.point(k, min_conf)) is not None
+    ]
+    if face:
+        return -n if float(np.dot(np.mean(face, axis=0) - s_mid, n)) > 0 else n
+    return -n if n[1] < 0 else n  # no face: "down" in the image
+
+
+def chest_roi(person: Person, shape: tuple[int, int], cfg: PoseConfig) -> ChestRoi | RoiFailure:
+    """Chest ROI for ``person`` in an image of ``shape`` (height, width)."""
+    c = cfg.min_keypoint_conf
+    ls, rs = person.point("left_shoulder", c), person.point("right_shoulder", c)
+    lh, rh = person.point("left_hip", c), person.point("right_hip", c)
+    used = tuple(
+        name
+        for name, p in (
+            ("left_shoulder", ls),
+            ("right_shoulder", rs),
+            ("left_hip", lh),
+            ("right_hip", rh),
+        )
+        if p is not None
+    )
+    if ls is not None and rs is not None:
+        s_l, s_r = ls, rs
+        width_vec = rs - ls
+        if lh is not None and rh is not None:
+            h_mid, method = (lh + rh) / 2, "shoulders and hips"
+        elif lh is not None or rh is not None:
+            hip, same = (lh, ls) if lh is not None else (rh, rs)
+            h_mid, method = hip + ((ls + rs) / 2 - same), "shoulders and one hip"
+        else:
+            down = _perpendicular_down((ls + rs) / 2, width_vec, person, c)
+            length = cfg.torso_ratio * np.linalg.norm(width_vec)
+            h_mid, method = (ls + rs) / 2 + down * length, "shoulders only (hips estimated)"
+    elif (ls is not None or rs is not None) and (lh is not None or rh is not None):
+        s = ls if ls is not None else rs
+        if lh is not None and rh is not None:
+            same = lh if ls is not None else rh
+            h_mid = (lh + rh) / 2
+            s_mid = s + (h_mid - same)
+            width_vec = 2 * (s_mid - s)
+            method = "one shoulder and hips"
+        else:
+            h_mid = lh if lh is not None else rh
+            axis = h_mid - s
+            w = np.linalg.norm(axis) / cfg.torso_ratio
+            width_vec = np.array([-axis[1], axis[0]]) / (np.linalg.norm(axis) + 1e-12) * w
+            s_mid = s
+            method = "one shoulder and one hip (centred on that side)"
+        s_l, s_r = s_mid - width_vec / 2, s_mid + width_vec / 2
+    else:
+        return RoiFailure("keypoint_alignment", "shoulder and hip keypoints not visible")
+
+    s_mid = (s_l + s_r) / 2
+    axis = h_mid - s_mid
+    width, length = float(np.linalg.norm(s_r - s_l)), float(np.linalg.norm(axis))
+    if min(width, length) < MIN_ASPECT * max(width, length) or max(width, length) < 4:
+        return RoiFailure(
+            "keypoint_alignment",
+            f"torso foreshortened (shoulder width {width:.0f} px, shoulder-hip {length:.0f} px)",
+        )
+    margin = cfg.lateral_margin * (s_r - s_l)
+    top = -0.05 * axis
+    corners = np.array(
+        [
+            s_l - margin + top,
+            s_r + margin + top,
+            s_l - margin + cfg.chest_fraction * axis,
+            s_r + margin + cfg.chest_fraction * axis,
+        ]
+    )
+    h, w = shape
+    x0, y0 = np.floor(corners.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
+    x0, x1 = int(np.clip(x0, 0, w)), int(np.clip(x1, 0, w))
+    y0, y1 = int(np.clip(y0, 0, h)), int(np.clip(y1, 0, h))
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return RoiFailure("keypoint_alignment", "chest region falls outside the image")
+    return ChestRoi(box=(x0, y0, x1, y1), keypoints_used=used, method=method)
+
+
+def parse_fixed_roi(text: str, shape: tuple[int, int]) -> Box:
+    """Parse ``--roi x0,y0,x1,y1`` in pixels, or in fractions of the frame when all ≤ 1."""
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--roi '{text}': expected four numbers x0,y0,x1,y1") from None
+    if len(vals) != 4:
+        raise ValueError(f"--roi '{text}': expected four numbers x0,y0,x1,y1")
+    h, w = shape
+    if all(0.0 <= v <= 1.0 for v in vals):
+        vals = [vals[0] * w, vals[1] * h, vals[2] * w, vals[3] * h]
+    x0, y0, x1, y1 = (int(round(v)) for v in vals)
+    x0, x1 = sorted((int(np.clip(x0, 0, w)), int(np.clip(x1, 0, w))))
+    y0, y1 = sorted((int(np.clip(y0, 0, h)), int(np.clip(y1, 0, h))))
+    if x1 - x0 < 1 or y1 - y0 < 1:
+        raise ValueError(f"--roi '{text}' is empty inside a {w}×{h} frame")
+    return x0, y0, x1, y1
+
+
+def box_iou(a: Box, b: Box) -> float:
+    """Intersection over union of two pixel boxes."""
+    ix = max(0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0

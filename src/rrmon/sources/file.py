@@ -1,0 +1,121 @@
+"""Recorded video files through PyAV (paper §III-A, acquisition).
+
+Frames carry the container's presentation timestamps, so variable-frame-rate files and
+dropped frames keep their true timing. 4:2:0 YUV frames are passed on as planes
+(``YuvFrame``) and converted only where the signal stage looks.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+import av
+import numpy as np
+
+from rrmon.errors import InputError
+from rrmon.frames import ArrayFrame, Frame, YuvFrame
+
+log = logging.getLogger(__name__)
+
+def _plane(plane: av.video.plane.VideoPlane, height: int, width: int) -> np.ndarray:
+    buf = np.frombuffer(plane, dtype=np.uint8)
+    return buf.reshape(-1, plane.line_size)[:height, :width]
+
+
+def to_frame(frame: av.VideoFrame, t: float) -> Frame:
+    """Wrap a decoded PyAV frame without converting more than needed."""
+    name = frame.format.name
+    if name in ("yuv420p", "yuvj420p"):
+        h, w = frame.height, frame.width
+        full = name == "yuvj420p" or frame.color_range == 2
+        return YuvFrame(
+            t=t,
+            y=_plane(frame.planes[0], h, w),
+            u=_plane(frame.planes[1], (h + 1) // 2, (w + 1) // 2),
+            v=_plane(frame.planes[2], (h + 1) // 2, (w + 1) // 2),
+            full_range=full,
+        )
+    if name in ("gray", "gray8"):
+        return ArrayFrame(t, frame.to_ndarray())
+    if name.startswith("gray16"):
+        return ArrayFrame(t, frame.to_ndarray(format="gray16le"))
+    return ArrayFrame(t, frame.to_ndarray(format="rgb24"))
+
+
+class FileSource:
+    """A video file opened for one pass of decoding; iterate to get ``Frame`` objects."""
+
+    def __init__(self, path: str | Path, threads: bool = True) -> None:
+        self.path = Path(path)
+        self.name = str(path)
+        self.warnings: list[str] = []
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such file")
+        if self.path.is_dir():
+            raise InputError(f"{self.path}: is a folder, not a video file")
+        if self.path.stat().st_size == 0:
+            raise InputError(f"{self.path}: the file is empty")
+        try:
+            self._container = av.open(str(self.path))
+        except (av.error.FFmpegError, OSError, ValueError) as exc:
+            raise InputError(f"{self.path}: not a readable video ({_short(exc)})") from None
+        if not self._container.streams.video:
+            self._container.close()
+            raise InputError(f"{self.path}: the file has no video stream")
+        self._stream = self._container.streams.video[0]
+        if threads:
+            self._stream.thread_type = "AUTO"
+        ctx = self._stream.codec_context
+        if ctx is None or not ctx.name:
+            self._container.close()
+            raise InputError(f"{self.path}: unsupported video codec")
+        rate = self._stream.average_rate or self._stream.guessed_rate
+        fps = float(rate) if rate else 0.0
+        self.nominal_fps = fps if 0.5 <= fps <= 1000 else None
+        self.width, self.height = ctx.width, ctx.height
+        dur = None
+        if self._stream.duration and self._stream.time_base:
+            dur = float(self._stream.duration * self._stream.time_base)
+        elif self._container.duration:
+            dur = self._container.duration / 1_000_000
+        self.duration_s = dur if dur and dur > 0 else None
+        frames = self._stream.frames
+        if not frames and self.duration_s and self.nominal_fps:
+            frames = int(round(self.duration_s * self.nominal_fps))
+        self.expected_frames = frames or None
+
+    def __iter__(self) -> Iterator[Frame]:
+        index = 0
+        fallback_dt = 1.0 / (self.nominal_fps or 30.0)
+        try:
+            for frame in self._container.decode(self._stream):
+                t = frame.time
+                yield to_frame(frame, float(t) if t is not None else index * fallback_dt)
+                index += 1
+        except (av.error.FFmpegError, EOFError, OSError) as exc:
+            msg = f"{self.path}: decoding stopped after {index} frames ({_short(exc)})"
+            if index == 0:
+                raise InputError(msg) from None
+            self.warnings.append(msg + "; results use the frames that were readable")
+            log.warning(self.warnings[-1])
+        finally:
+            self._container.close()
+        if index == 0:
+            raise InputError(f"{self.path}: no decodable video frames")
+
+    def first_frame(self, index: int) -> Frame:
+        """Decode up to frame ``index`` (or the last one) in a separate pass."""
+        last = None
+        for i, frame in enumerate(FileSource(self.path, threads=False)):
+            last = frame
+            if i >= index:
+                break
+        assert last is not None
+        return last
+
+
+def _short(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0][:200]

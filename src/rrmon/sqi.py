@@ -1,0 +1,206 @@
+"""Signal quality index of one window (paper §III-D, Eqs. (2)–(3), Table III).
+
+SQI = 0.3·(1 − SF) + 0.4·min(1, P/10) + 0.3·R_ac, computed on z-normalised signals:
+
+* SF, spectral flatness (Wiener entropy) of the Welch PSD bins inside the band, Eq. (2);
+* P, peak prominence: the dominant in-band peak over the in-band median;
+* R_ac, the normalised autocorrelation at the lag of the dominant period.
+
+A window is accepted when SQI ≥ the modality's threshold and neither hard gate
+(SF < flatness_max, P > prominence_min) is violated.
+
+The paper computes the SQI from the single highest-energy signal (``spectrum="top1"``).
+Beyond the paper, ``spectrum="topk"`` averages the normalised spectra and
+autocorrelations of all retained signals: a 15 s window of one signal has too few
+independent spectral bins to tell noise from breathing (a band-passed noise window has
+a median SF of about 0.65 and passes SF < 0.75), while the breathing peak is common to
+the retained signals and their noise is not. ``min_coverage`` (also beyond the paper)
+rejects windows in which the respiratory component is present in less than that share
+of the window, such as a window that straddles the start of a breath-hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal, stats
+
+
+@dataclass(frozen=True, slots=True)
+class Spectrum:
+    """An in-band power spectrum: frequencies (Hz) and power, both shape (K,)."""
+
+    f: np.ndarray
+    power: np.ndarray
+
+    def peak(self) -> tuple[float, float]:
+        """(frequency, power) of the in-band maximum, refined by parabolic interpolation."""
+        i = int(np.argmax(self.power))
+        f, p = self.f, self.power
+        if 0 < i < len(p) - 1:
+            a, b, c = p[i - 1], p[i], p[i + 1]
+            denom = a - 2 * b + c
+            if denom < 0:
+                delta = 0.5 * (a - c) / denom
+                return float(f[i] + delta * (f[1] - f[0])), float(b - 0.25 * (a - c) * delta)
+        return float(f[i]), float(p[i])
+
+    def power_near(self, freq: float, half_width: float) -> float:
+        """Largest power within ``freq ± half_width``; 0 outside the band."""
+        m = np.abs(self.f - freq) <= half_width
+        return float(self.power[m].max()) if m.any() else 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SqiResult:
+    """Quality of one window (paper Eq. (3)) and the decision taken on it."""
+
+    sqi: float
+    spectral_flatness: float
+    peak_prominence: float
+    autocorr: float
+    coverage: float
+    peak_hz: float
+    accepted: bool
+    reason: str  # "" when accepted, else the first failed criterion
+
+
+def znorm(x: np.ndarray) -> np.ndarray:
+    """Zero mean, unit variance along axis 0; constant columns become zeros."""
+    x = np.asarray(x, dtype=np.float64)
+    sd = x.std(axis=0, keepdims=True)
+    return (x - x.mean(axis=0, keepdims=True)) / np.where(sd > 1e-12, sd, np.inf)
+
+
+def band_spectrum(
+    x: np.ndarray, fs: float, band_bpm: tuple[float, float], segment_s: float, nfft: int
+) -> Spectrum:
+    """Mean Welch PSD of the z-normalised columns of ``x`` over the band's bins.
+
+    ``x`` is (n,) or (n, c). Hann segments of ``segment_s`` (at most the window), 50 %
+    overlap, zero-padded to ``nfft`` so the peak is not quantised to 1/window Hz.
+    """
+    z = znorm(x if x.ndim == 2 else x[:, None])
+    n = z.shape[0]
+    nper = max(4, min(n, int(round(segment_s * fs))))
+    f, s = signal.welch(
+        z, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, nfft=max(nfft, nper), axis=0
+    )
+    lo, hi = band_bpm[0] / 60.0, min(band_bpm[1] / 60.0, fs / 2)
+    m = (f >= lo) & (f <= hi)
+    return Spectrum(f=f[m], power=s[m].mean(axis=1))
+
+
+def spectral_flatness(power: np.ndarray) -> float:
+    """Geometric over arithmetic mean of the PSD bins (paper Eq. (2)); 1 = flat, 0 = peaked."""
+    p = np.maximum(np.asarray(power, dtype=np.float64), 1e-20)
+    if p.size == 0 or not np.isfinite(p).all() or p.mean() <= 1e-18:
+        return 1.0
+    return float(np.clip(stats.gmean(p) / p.mean(), 0.0, 1.0))
+
+
+def peak_prominence(power: np.ndarray) -> float:
+    """P = S_peak / median(S) over the in-band bins (paper §III-D)."""
+    p = np.asarray(power, dtype=np.float64)
+    if p.size == 0:
+        return 1.0
+    med = float(np.median(p))
+    if med <= 1e-18:
+        return 1.0 if p.max() <= 1e-18 else 100.0
+    return float(min(p.max() / med, 1e6))
+
+
+def autocorrelation(x: np.ndarray) -> np.ndarray:
+    """Mean normalised (biased) autocorrelation of the z-normalised columns, lags 0..n-1."""
+    z = znorm(x if x.ndim == 2 else x[:, None])
+    n = z.shape[0]
+    acs = []
+    for col in z.T:
+        ac = signal.correlate(col, col, mode="full", method="fft")[n - 1 :]
+        acs.append(ac / ac[0] if ac[0] > 0 else np.zeros(n))
+    return np.mean(acs, axis=0)
+
+
+def autocorr_confidence(ac: np.ndarray, fs: float, peak_hz: float) -> float:
+    """R_ac: the autocorrelation peak height at the dominant period's lag (±10 %), in [0, 1]."""
+    if peak_hz <= 0:
+        return 0.0
+    lag = fs / peak_hz
+    lo, hi = int(np.floor(0.9 * lag)), int(np.ceil(1.1 * lag)) + 1
+    seg = ac[max(lo, 1) : min(hi, len(ac))]
+    return float(np.clip(seg.max(), 0.0, 1.0)) if seg.size else 0.0
+
+
+def coverage(x: np.ndarray, fs: float, segment_s: float = 3.0, level: float = 0.05) -> float:
+    """Share of the window's sub-segments whose band power is ≥ ``level`` × the largest.
+
+    ``x`` holds band-passed signals (n,) or (n, c), not normalised: the test is relative
+    within the window, so it is independent of amplitude like the rest of the SQI.
+    """
+    x = x if x.ndim == 2 else x[:, None]
+    seg = max(1, int(round(segment_s * fs)))
+    nseg = max(1, x.shape[0] // seg)
+    power = np.array([np.mean(x[i * seg : (i + 1) * seg] ** 2) for i in range(nseg)])
+    top = power.max()
+    return float(np.mean(power >= level * top)) if top > 0 else 0.0
+
+
+def assess_window(
+    filtered: np.ndarray,
+    fs: float,
+    band_bpm: tuple[float, float],
+    *,
+    segment_s: float,
+    nfft: int,
+    weights: tuple[float, float, float],
+    prominence_scale: float,
+    sqi_min: float,
+    flatness_max: float,
+    prominence_min: float,
+    spectrum: str = "topk",
+    min_coverage: float = 0.0,
+) -> tuple[SqiResult, Spectrum]:
+    """Score one window of band-passed signals, strongest first (paper §III-D).
+
+    ``filtered`` is (n, k): the window's retained signals in decreasing energy order.
+    Returns the SQI decision and the spectrum it was computed from (reused for the
+    harmonic checks of ``rrmon.rate``).
+    """
+    if filtered.ndim == 1:
+        filtered = filtered[:, None]
+    used = filtered[:, :1] if spectrum == "top1" else filtered
+    spec = band_spectrum(used, fs, band_bpm, segment_s, nfft)
+    sf = spectral_flatness(spec.power)
+    p = peak_prominence(spec.power)
+    peak_hz = spec.peak()[0] if spec.power.size else 0.0
+    r_ac = autocorr_confidence(autocorrelation(used), fs, peak_hz)
+    cov = coverage(filtered, fs)
+    w_f, w_p, w_a = weights
+    sqi = w_f * (1.0 - sf) + w_p * min(1.0, p / prominence_scale) + w_a * r_ac
+    sqi = float(np.clip(sqi, 0.0, 1.0))
+    reason = ""
+    if not sf < flatness_max:
+        reason = "spectral_flatness"
+    elif not p > prominence_min:
+        reason = "peak_prominence"
+    elif sqi < sqi_min:
+        reason = "sqi"
+    elif cov < min_coverage:
+        reason = "coverage"
+    if reason in ("spectral_flatness", "peak_prominence"):
+        # paper §III-D: a hard rejection caps the SQI below the acceptance threshold
+        sqi = min(sqi, max(0.0, sqi_min - 1e-3))
+    return (
+        SqiResult(
+            sqi=sqi,
+            spectral_flatness=sf,
+            peak_prominence=p,
+            autocorr=r_ac,
+            coverage=cov,
+            peak_hz=peak_hz,
+            accepted=reason == "",
+            reason=reason,
+        ),
+        spec,
+    )
