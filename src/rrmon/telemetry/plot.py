@@ -40,10 +40,10 @@ def _bar_values(samples: Sequence[Sample]) -> list[float | None]:
 
 def _power_panel(ax: Axes, runs: Sequence[tuple[str, Sequence[Sample]]]) -> None:
     missing = []
-    for label, samples in runs:
+    for i, (label, samples) in enumerate(runs):
         points = [(s.time_s, s.power_w) for s in samples if s.power_w is not None]
         if points:
-            ax.plot(*zip(*points, strict=True), label=label, linewidth=1.2)
+            ax.plot(*zip(*points, strict=True), color=f"C{i}", label=label, linewidth=1.2)
         else:
             missing.append(label)
     if len(missing) == len(runs):

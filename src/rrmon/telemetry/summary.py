@@ -33,7 +33,7 @@ def _peak(values: list[float]) -> float | str:
 def _intervals(samples: Sequence[Sample]) -> list[float]:
     """Seconds each sample stands for: since the previous sample (the first: since 0)."""
     times = [s.time_s for s in samples]
-    return [t - prev for prev, t in zip([0.0, *times[:-1]], times, strict=True)]
+    return [t - prev for prev, t in zip([0.0, *times], times, strict=False)]
 
 
 def _power(samples: Sequence[Sample], intervals: list[float]) -> dict[str, Any] | str:

@@ -152,7 +152,9 @@ class TegrastatsSource:
 
 def open_tegrastats(interval_s: float, executable: str | None = None) -> TegrastatsSource | None:
     """A running ``TegrastatsSource`` if the ``tegrastats`` binary exists here, else ``None``."""
-    exe = executable or shutil.which("tegrastats") or shutil.which("/usr/bin/tegrastats")
+    # Resolve first: behind stdbuf, a missing binary would not fail Popen.
+    candidates = [executable] if executable else ["tegrastats", "/usr/bin/tegrastats"]
+    exe = next((found for c in candidates if (found := shutil.which(c))), None)
     if exe is None:
         return None
     try:
