@@ -55,12 +55,14 @@ def bandpass_sos(fs: float, band_bpm: tuple[float, float], order: int) -> np.nda
 def bandpass(x: np.ndarray, fs: float, band_bpm: tuple[float, float], order: int) -> np.ndarray:
     """Zero-phase band-pass along axis 0 (``sosfiltfilt``), NaN-free for finite input.
 
-    Signals shorter than the filter's default padding are padded by as much as they allow.
+    The signal is padded (odd extension) by two periods of the band's lowest frequency,
+    or as much as its length allows: scipy's default of a few samples leaves an edge
+    transient that biases rates near 8 BPM upwards by ~0.6 BPM at a window's end.
     """
     sos = bandpass_sos(fs, tuple(band_bpm), order)
     x = np.asarray(x, dtype=np.float64)
     x = x - x.mean(axis=0, keepdims=True)
-    padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
+    padlen = min(int(round(2 * fs * 60.0 / band_bpm[0])), x.shape[0] - 1)
     if padlen < 1:
         return np.zeros_like(x)
     return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)

@@ -7,6 +7,7 @@ median-voted; then the subharmonic tests at f/2 and f/3; then, across windows, t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,12 +52,16 @@ def fft_rate(x: np.ndarray, fs: float, band_bpm: tuple[float, float], nfft: int)
 
 
 def acf_rate(x: np.ndarray, fs: float, band_bpm: tuple[float, float]) -> float | None:
-    """Rate in BPM from the highest autocorrelation peak at a lag inside the band."""
+    """Rate in BPM from the highest autocorrelation peak at a lag inside the band.
+
+    The unbiased estimate (divided by the overlap n − k) is used to place the peak: the
+    biased one tapers with lag and pulls long periods towards shorter lags.
+    """
     n = len(x)
     z = znorm(x)
     if n < 4 or not np.any(z):
         return None
-    ac = signal.correlate(z, z, mode="full", method="fft")[n - 1 :]
+    ac = signal.correlate(z, z, mode="full", method="fft")[n - 1 :] / (n - np.arange(n))
     ac = ac / ac[0]
     lo = int(np.floor(fs * 60.0 / band_bpm[1]))
     hi = min(int(np.ceil(fs * 60.0 / band_bpm[0])) + 1, n - 1)
@@ -76,9 +81,9 @@ def subharmonic_correction(
 ) -> tuple[float, str]:
     """Move ``f`` to f/2 (then f/3) when that subharmonic carries > ``ratio`` of the power.
 
-    Only subharmonics inside the band are considered (paper §III-E). The power at a
-    subharmonic is read as the largest PSD value within half a raw bin of it, so a
-    spectral peak there counts and the slope of the main lobe does not.
+    Only subharmonics inside the band are considered (paper §III-E), and only where the
+    spectrum has a peak of its own within half a raw bin: the flank of the dominant
+    peak's main lobe is not a subharmonic.
     """
     if spec.power.size == 0:
         return f_hz, ""
@@ -88,10 +93,28 @@ def subharmonic_correction(
         if sub < spec.f[0]:
             continue
         p_sub = spec.power_near(sub, resolution_hz / 2)
-        local = spec.power_near(sub, resolution_hz) <= p_sub * (1 + 1e-9)
-        if p_dom > 0 and p_sub > ratio * p_dom and local:
+        if p_dom > 0 and p_sub > ratio * p_dom and spec.has_peak_near(sub, resolution_hz / 2):
             return sub, label
     return f_hz, ""
+
+
+def majority_median(
+    votes: np.ndarray, power: Callable[[float], float], tolerance: float = 0.1
+) -> float:
+    """Median of the largest cluster of votes (each within ``tolerance`` of its centre).
+
+    A plain median of votes split between a rate and its harmonic (FFT at 2f, the
+    autocorrelation at f) lands between them, on no rate at all; the vote of the
+    majority cluster keeps the median's robustness without that failure. Equal clusters
+    are decided by the spectral ``power`` at their rate (BPM → power); the harmonic
+    checks that follow then see the dominant peak, as the paper's procedure expects.
+    """
+    near = np.abs(votes[:, None] - votes[None, :]) <= tolerance * votes[:, None]
+    counts = near.sum(axis=1)
+    tied = np.flatnonzero(counts == counts.max())
+    centre = float(max(votes[tied], key=power))
+    members = votes[np.abs(votes - centre) <= tolerance * centre]
+    return float(np.median(members))
 
 
 def window_rate(
@@ -116,8 +139,9 @@ def window_rate(
                 votes.append(est)
     if not votes:
         return None
-    f_hz = float(np.median(votes)) / 60.0
     resolution = fs / filtered.shape[0]
+    f_hz = majority_median(np.asarray(votes), lambda v: spec.power_near(v / 60, resolution / 2))
+    f_hz /= 60.0
     f_hz, label = subharmonic_correction(f_hz, spec, harmonic_ratio, resolution)
     return RateEstimate(rr_bpm=60.0 * f_hz, correction=label, votes=len(votes))
 

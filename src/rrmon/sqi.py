@@ -27,6 +27,9 @@ import numpy as np
 from scipy import signal, stats
 
 
+MIN_SAMPLES = 16  # fewer samples in a window cannot hold a respiratory cycle
+
+
 @dataclass(frozen=True, slots=True)
 class Spectrum:
     """An in-band power spectrum: frequencies (Hz) and power, both shape (K,)."""
@@ -45,6 +48,11 @@ class Spectrum:
                 delta = 0.5 * (a - c) / denom
                 return float(f[i] + delta * (f[1] - f[0])), float(b - 0.25 * (a - c) * delta)
         return float(f[i]), float(p[i])
+
+    def has_peak_near(self, freq: float, half_width: float) -> bool:
+        """Whether a local maximum of the spectrum lies within ``freq ± half_width``."""
+        peaks, _ = signal.find_peaks(self.power)
+        return bool(np.any(np.abs(self.f[peaks] - freq) <= half_width))
 
     def power_near(self, freq: float, half_width: float) -> float:
         """Largest power within ``freq ± half_width``; 0 outside the band."""
@@ -132,18 +140,20 @@ def autocorr_confidence(ac: np.ndarray, fs: float, peak_hz: float) -> float:
     return float(np.clip(seg.max(), 0.0, 1.0)) if seg.size else 0.0
 
 
-def coverage(x: np.ndarray, fs: float, segment_s: float = 3.0, level: float = 0.05) -> float:
-    """Share of the window's sub-segments whose band power is ≥ ``level`` × the largest.
+def coverage(x: np.ndarray, level: float = 0.2) -> float:
+    """Share of the window in which the respiratory component is present.
 
-    ``x`` holds band-passed signals (n,) or (n, c), not normalised: the test is relative
-    within the window, so it is independent of amplitude like the rest of the SQI.
+    The envelope (magnitude of the analytic signal, averaged over the band-passed
+    signals ``x``, (n,) or (n, c)) is compared with its 95th percentile; samples above
+    ``level`` of it count as present. The test is relative within the window, so it is
+    independent of amplitude, like the rest of the SQI.
     """
     x = x if x.ndim == 2 else x[:, None]
-    seg = max(1, int(round(segment_s * fs)))
-    nseg = max(1, x.shape[0] // seg)
-    power = np.array([np.mean(x[i * seg : (i + 1) * seg] ** 2) for i in range(nseg)])
-    top = power.max()
-    return float(np.mean(power >= level * top)) if top > 0 else 0.0
+    if x.shape[0] < MIN_SAMPLES:
+        return 0.0
+    env = np.abs(signal.hilbert(x, axis=0)).mean(axis=1)
+    ref = float(np.percentile(env, 95))
+    return float(np.mean(env >= level * ref)) if ref > 0 else 0.0
 
 
 def assess_window(
@@ -169,13 +179,16 @@ def assess_window(
     """
     if filtered.ndim == 1:
         filtered = filtered[:, None]
+    if filtered.shape[0] < MIN_SAMPLES:
+        empty = Spectrum(np.zeros(0), np.zeros(0))
+        return SqiResult(0.0, 1.0, 1.0, 0.0, 0.0, 0.0, False, "too_few_samples"), empty
     used = filtered[:, :1] if spectrum == "top1" else filtered
     spec = band_spectrum(used, fs, band_bpm, segment_s, nfft)
     sf = spectral_flatness(spec.power)
     p = peak_prominence(spec.power)
     peak_hz = spec.peak()[0] if spec.power.size else 0.0
     r_ac = autocorr_confidence(autocorrelation(used), fs, peak_hz)
-    cov = coverage(filtered, fs)
+    cov = coverage(filtered)
     w_f, w_p, w_a = weights
     sqi = w_f * (1.0 - sf) + w_p * min(1.0, p / prominence_scale) + w_a * r_ac
     sqi = float(np.clip(sqi, 0.0, 1.0))

@@ -1,0 +1,131 @@
+"""``rrmon analyze``: a recorded video (or several cameras) in, a respiratory rate out."""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from rrmon.analysis import AUTO, Request, analyze, make_inputs
+from rrmon.config import PLATFORMS, Modality
+from rrmon.errors import UsageError
+from rrmon.outputs import write_outputs
+from rrmon.timing import StageTimer
+
+console = Console()
+
+MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
+
+
+def telemetry_context(path: Path | None, interval: float, timer: StageTimer) -> Any:
+    """A telemetry sampler labelled by the timer's stage, or a no-op without ``path``."""
+    if path is None:
+        return nullcontext(None)
+    from rrmon.telemetry import TelemetrySampler
+
+    return TelemetrySampler(path, interval, stage=lambda: timer.current)
+
+
+def attach_telemetry(report: dict[str, Any], tel: Any, out: Path | None) -> None:
+    """Put the telemetry summary in the report and its figure in ``out``."""
+    if tel is None:
+        return
+    report["telemetry"] = tel.summary()
+    if out is not None:
+        from rrmon.telemetry import plot_telemetry
+
+        plot_telemetry(tel.path, Path(out) / "telemetry.png")
+
+
+def print_summary(report: dict[str, Any], written: list[Path]) -> None:
+    """The short human summary: RR, status, valid windows, modality and why."""
+    rr = report["rr_bpm"]
+    n = len(report["windows"])
+    acc = sum(w["accepted"] for w in report["windows"])
+    rr_txt = f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
+    console.print(f"RR: {rr_txt}   status: [bold]{report['status']}[/]")
+    console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
+    console.print(f"modality: {report['modality']} — {report['modality_reason']}")
+    if report.get("failure_stage"):
+        console.print(f"failure stage: {report['failure_stage']}")
+    for w in report.get("warnings", []):
+        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+    for p in written:
+        console.print(f"wrote {p}", highlight=False)
+
+
+def analyze_command(
+    video: str = typer.Argument(None, help="Video file (or bag/stream SOURCE)."),
+    modality: str = typer.Option(AUTO, help=f"One of {', '.join(MODALITY_CHOICES)}."),
+    platform: str = typer.Option("generic", help=f"One of {', '.join(PLATFORMS)}."),
+    pose_model: str = typer.Option(None, "--pose-model", help="Pose weights: path or name."),
+    device: str = typer.Option(None, help="Pose device: cpu, cuda, cuda:0 …"),
+    roi: str = typer.Option(None, help="Fixed ROI x0,y0,x1,y1 (pixels, or fractions ≤ 1)."),
+    out: Path = typer.Option(None, help="Folder for report.json, windows.csv and figures."),
+    json_path: Path = typer.Option(None, "--json", help="Write the report JSON here."),
+    config: Path = typer.Option(None, help="YAML file overriding profile settings."),
+    rgb: str = typer.Option(None, help="RGB camera recording (multi-camera selection)."),
+    nir: str = typer.Option(None, help="NIR camera recording."),
+    thermal: str = typer.Option(None, help="Thermal camera recording."),
+    lowlight: str = typer.Option(None, help="Low-light camera recording."),
+    topic: str = typer.Option(None, help="Image topic, for ROS 2 bag inputs."),
+    no_blur: bool = typer.Option(False, "--no-blur", help="Do not blur faces in images."),
+    telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
+    telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Estimate the respiratory rate of the person in a recorded video."""
+    if modality not in MODALITY_CHOICES:
+        raise UsageError(f"--modality {modality}: choose one of {', '.join(MODALITY_CHOICES)}")
+    cams = {Modality.RGB: rgb, Modality.NIR: nir, Modality.THERMAL: thermal}
+    cams[Modality.LOWLIGHT] = lowlight
+    req = Request(
+        inputs=make_inputs(video, modality, cams),
+        modality=modality,
+        platform=platform,
+        config_file=config,
+        pose_model=pose_model,
+        device=device,
+        roi=roi,
+        source_options={"topic": topic},
+    )
+    timer = StageTimer()
+    progress = Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+        disable=quiet,
+    )
+    task = progress.add_task("decoding", total=None)
+
+    def on_start(source: Any) -> None:
+        progress.update(task, total=source.expected_frames, description=f"analysing {source.name}")
+
+    def on_frame(_t: float) -> None:
+        progress.advance(task)
+
+    with telemetry_context(telemetry, telemetry_interval, timer) as tel, progress:
+        report, engine = analyze(req, on_start=on_start, on_frame=on_frame, timer=timer)
+    attach_telemetry(report, tel, out)
+    written = write_outputs(report, engine, out, json_path, blur=not no_blur)
+    print_summary(report, written)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``analyze`` to the app."""
+    app.command("analyze")(analyze_command)

@@ -1,0 +1,150 @@
+"""Figures: the band-passed signal with SQI-rejected windows (paper Fig. "signals") and
+the ROI overlay (keypoints, chest ROI, 64 grid blocks).
+
+Privacy: images of people are written with faces blurred unless ``blur=False``
+(``--no-blur``). The face region comes from the pose keypoints (nose, eyes, ears), or is
+the part of the person box above the shoulders; with a fixed ``--roi`` and no pose,
+everything outside the ROI is blurred.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import cv2  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rrmon.engine import WindowResult  # noqa: E402
+from rrmon.extract import block_grid  # noqa: E402
+from rrmon.frames import Box  # noqa: E402
+from rrmon.pose import KEYPOINTS, Person  # noqa: E402
+from rrmon.report import atomic_path  # noqa: E402
+
+_SKELETON = ((5, 6), (5, 11), (6, 12), (11, 12), (5, 7), (7, 9), (6, 8), (8, 10), (0, 5), (0, 6))
+
+
+def draw_signal_panel(
+    ax: plt.Axes,
+    windows: Sequence[WindowResult],
+    title: str = "",
+    rr_bpm: float | None = None,
+) -> None:
+    """Strongest band-passed signal over time; rejected windows shaded red, RR marked."""
+    traces = [(w.trace_t, w.trace_y) for w in windows if w.trace_t.size]
+    if traces:
+        t = np.concatenate([a for a, _ in traces])
+        y = np.concatenate([b for _, b in traces])
+        ax.plot(t, y, lw=0.8, color="tab:blue")
+    for w in windows:
+        if not w.accepted:
+            ax.axvspan(w.start_s, w.end_s, color="red", alpha=0.12, lw=0)
+        elif w.rr_bpm is not None:
+            mid = (w.start_s + w.end_s) / 2
+            ax.plot([mid], [2.6], marker="v", color="tab:green", ms=4)
+            ax.annotate(f"{w.rr_bpm:.1f}", (mid, 2.8), ha="center", fontsize=6)
+    ax.set_ylim(-3.2, 3.4)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("z-score")
+    label = title
+    if rr_bpm is not None:
+        label += f"  RR {rr_bpm:.1f} BPM"
+    ax.set_title(label.strip(), fontsize=9)
+
+
+def save_signals_png(
+    path: str | Path, windows: Sequence[WindowResult], title: str, rr_bpm: float | None
+) -> Path:
+    """``signals.png``: one panel as in the paper's signal figure."""
+    fig, ax = plt.subplots(figsize=(10, 3.2), dpi=110)
+    draw_signal_panel(ax, windows, title, rr_bpm)
+    ax.text(
+        0.01, 0.02, "red: SQI-rejected windows; ▼ accepted window RR (BPM)",
+        transform=ax.transAxes, fontsize=7, color="0.3",
+    )
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def face_region(person: Person, min_conf: float = 0.3) -> tuple[np.ndarray, float] | None:
+    """Centre (x, y) and radius in pixels of the face of ``person``."""
+    names = ("nose", "left_eye", "right_eye", "left_ear", "right_ear")
+    pts = [p for n in names if (p := person.point(n, min_conf)) is not None]
+    ls, rs = person.point("left_shoulder", min_conf), person.point("right_shoulder", min_conf)
+    shoulder = float(np.linalg.norm(ls - rs)) if ls is not None and rs is not None else 0.0
+    if pts:
+        pts_a = np.array(pts)
+        centre = pts_a.mean(axis=0)
+        spread = float(np.max(np.linalg.norm(pts_a - centre, axis=1))) if len(pts) > 1 else 0.0
+        return centre, max(1.8 * spread, 0.45 * shoulder, 12.0)
+    x0, y0, x1, y1 = person.box
+    if ls is not None and rs is not None:
+        top = min(ls[1], rs[1])
+        return np.array([(ls[0] + rs[0]) / 2, (y0 + top) / 2]), max((top - y0) / 1.5, 12.0)
+    return np.array([(x0 + x1) / 2, y0 + (y1 - y0) * 0.12]), max((x1 - x0) * 0.35, 12.0)
+
+
+def blur_faces(rgb: np.ndarray, people: Sequence[Person], keep: Box | None = None) -> np.ndarray:
+    """Blur each person's face; with no people, blur all but ``keep`` (a fixed ROI)."""
+    img = rgb.copy()
+    h, w = img.shape[:2]
+    # a coarse mosaic, then a blur: not reversible, unlike a light Gaussian blur
+    cell = max(8, min(h, w) // 40)
+    small = cv2.resize(img, (max(1, w // cell), max(1, h // cell)), interpolation=cv2.INTER_AREA)
+    blurred = cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
+    blurred = cv2.GaussianBlur(blurred, (2 * cell + 1, 2 * cell + 1), 0)
+    mask = np.zeros(img.shape[:2], np.uint8)
+    if people:
+        for p in people:
+            region = face_region(p)
+            if region is not None:
+                (cx, cy), r = region
+                cv2.circle(mask, (int(cx), int(cy)), int(r), 255, -1)
+    else:
+        mask[:] = 255
+        if keep is not None:
+            x0, y0, x1, y1 = keep
+            mask[y0:y1, x0:x1] = 0
+    img[mask > 0] = blurred[mask > 0]
+    return img
+
+
+def save_roi_png(
+    path: str | Path,
+    rgb: np.ndarray,
+    roi: Box | None,
+    person: Person | None,
+    grid_size: int,
+    block_px: int,
+    blur: bool = True,
+) -> Path:
+    """``roi.png``: detection frame with keypoints, chest ROI and grid blocks drawn."""
+    img = blur_faces(rgb, [person] if person else [], keep=roi) if blur else rgb.copy()
+    thick = max(1, min(img.shape[:2]) // 400)
+    if person is not None:
+        kp = person.keypoints
+        for a, b in _SKELETON:
+            if kp[a, 2] > 0.3 and kp[b, 2] > 0.3:
+                pa, pb = kp[a, :2].astype(int), kp[b, :2].astype(int)
+                cv2.line(img, tuple(pa), tuple(pb), (255, 200, 0), thick)
+        for name in ("left_shoulder", "right_shoulder", "left_hip", "right_hip"):
+            x, y, c = kp[KEYPOINTS[name]]
+            if c > 0.3:
+                cv2.circle(img, (int(x), int(y)), 3 * thick + 2, (255, 60, 0), -1)
+    if roi is not None:
+        x0, y0, x1, y1 = roi
+        cv2.rectangle(img, (x0, y0), (x1, y1), (0, 255, 0), thick + 1)
+        grid = block_grid(roi, img.shape[:2], grid_size, block_px)
+        for r, c in zip(grid.rows, grid.cols, strict=True):
+            gx0, gy0 = grid.crop[0] + c[0], grid.crop[1] + r[0]
+            cv2.rectangle(img, (gx0, gy0), (gx0 + len(c) - 1, gy0 + len(r) - 1), (255, 255, 0), 1)
+    with atomic_path(path) as tmp:
+        cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    return Path(path)

@@ -1,0 +1,46 @@
+"""What a run writes, and where (``--out DIR``, ``--json FILE``).
+
+``--out DIR`` holds ``report.json`` (the report contract of ``rrmon.report``),
+``windows.csv`` (one row per window), ``signals.png`` (strongest band-passed signal,
+rejected windows shaded red) and ``roi.png`` (detection frame with keypoints, chest ROI
+and grid; faces blurred unless ``blur=False``). Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rrmon.engine import Engine
+from rrmon.figures import save_roi_png, save_signals_png
+from rrmon.report import write_json, write_windows_csv
+
+
+def write_outputs(
+    report: dict[str, Any],
+    engine: Engine,
+    out_dir: Path | None = None,
+    json_path: Path | None = None,
+    blur: bool = True,
+) -> list[Path]:
+    """Write the report and, with ``out_dir``, the CSV and figures; returns the paths."""
+    written: list[Path] = []
+    if json_path is not None:
+        written.append(write_json(json_path, report))
+    if out_dir is None:
+        return written
+    out_dir = Path(out_dir)
+    written.append(write_json(out_dir / "report.json", report))
+    written.append(write_windows_csv(out_dir / "windows.csv", report))
+    title = f"{report['modality']} / {report['platform']} — {Path(report['input']).name}"
+    written.append(save_signals_png(out_dir / "signals.png", engine.windows, title, report["rr_bpm"]))
+    rec = engine.pose_record
+    if rec.frame_rgb is not None:
+        s = engine.profile.signal
+        written.append(
+            save_roi_png(
+                out_dir / "roi.png", rec.frame_rgb, engine.roi, rec.person, s.grid_size,
+                s.block_px, blur=blur,
+            )
+        )
+    return written

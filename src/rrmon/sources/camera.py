@@ -1,0 +1,215 @@
+"""Live cameras and network streams through OpenCV (paper §III-A: "USB-connected sensors").
+
+``camera:N`` and ``/dev/videoN`` open a V4L2 device (``--width/--height/--fps`` request
+a mode); ``rtsp://``, ``http://`` and the other URL schemes of ``rrmon.sources`` open a
+stream through OpenCV's FFmpeg backend with open and read timeouts.
+
+Frame times come from the wall clock at capture (``clock="wall"``, the default for
+devices, so several cameras share one time axis) or from the stream's own timestamps
+(``clock="stream"``, the default for URLs). A stream clock restarts when the stream is
+reopened; the source re-bases it so the time lost while disconnected stays a gap, which
+the engine then rejects as ``frame_gap`` instead of splicing the two sides together.
+
+A failed read (device unplugged, stream stalled past ``stall_s``) is not the end: the
+source emits ``source_lost``, releases the device and reopens it with exponential
+back-off (0.5 s doubling to 10 s), then emits ``source_resumed``. After ``retries``
+consecutive failed reopenings (None: never give up) it emits ``source_ended`` and stops.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Literal, Protocol
+
+import cv2
+import numpy as np
+
+from rrmon.errors import InputError, UsageError
+from rrmon.frames import ArrayFrame, Frame
+from rrmon.sources import EventHandler, EventKind, SourceEvent
+
+log = logging.getLogger(__name__)
+
+BACKOFF_FIRST_S = 0.5
+BACKOFF_MAX_S = 10.0
+Clock = Literal["wall", "stream"]
+
+
+class Capture(Protocol):
+    """The part of ``cv2.VideoCapture`` the source uses."""
+
+    def isOpened(self) -> bool: ...  # noqa: N802 (OpenCV's name)
+
+    def read(self) -> tuple[bool, np.ndarray | None]: ...
+
+    def get(self, prop: int) -> float: ...
+
+    def release(self) -> None: ...
+
+
+Opener = Callable[[str | int, int, list[int]], Capture]
+
+
+def backoff_delays(first: float = BACKOFF_FIRST_S, cap: float = BACKOFF_MAX_S) -> Iterator[float]:
+    """0.5, 1, 2, 4, 8, 10, 10, … seconds between reconnect attempts."""
+    delay = first
+    while True:
+        yield delay
+        delay = min(cap, delay * 2.0)
+
+
+def _target(spec: str) -> tuple[str | int, int, bool]:
+    """(what to open, OpenCV backend, whether it is a network stream) for a SOURCE."""
+    if spec.startswith("camera:"):
+        return int(spec.removeprefix("camera:")), cv2.CAP_V4L2, False
+    if spec.startswith("/dev/video"):
+        if not Path(spec).exists():
+            raise InputError(f"{spec}: no such camera device")
+        return spec, cv2.CAP_V4L2, False
+    return spec, cv2.CAP_FFMPEG, True
+
+
+def _open_cv(target: str | int, api: int, params: list[int]) -> Capture:
+    return cv2.VideoCapture(target, api, params)
+
+
+class CameraSource:
+    """A V4L2 camera or network stream; iterate to get ``Frame`` objects as they arrive."""
+
+    live = True
+    expected_frames = None
+
+    def __init__(
+        self,
+        spec: str,
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        fps: float | None = None,
+        clock: Clock | None = None,
+        retries: int | None = None,
+        stall_s: float = 5.0,
+        opener: Opener = _open_cv,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.name = spec
+        self.warnings: list[str] = []
+        self.on_event: EventHandler | None = None
+        self._target, self._api, stream = _target(spec)
+        self.clock: Clock = clock or ("stream" if stream else "wall")
+        if self.clock not in ("wall", "stream"):
+            raise UsageError(f"{spec}: clock must be 'wall' or 'stream', not '{self.clock}'")
+        self.retries = retries
+        self._params = [
+            cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(stall_s * 1000),
+            cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(stall_s * 1000),
+        ]  # fmt: skip
+        for prop, value in ((cv2.CAP_PROP_FRAME_WIDTH, width), (cv2.CAP_PROP_FRAME_HEIGHT, height)):
+            if value:
+                self._params += [prop, int(value)]
+        if fps:
+            self._params += [cv2.CAP_PROP_FPS, int(round(fps))]
+        self._opener, self._sleep = opener, sleep
+        self._cap = self._open()
+        if self._cap is None:
+            raise InputError(f"{spec}: cannot open the camera or stream (connected? permitted?)")
+        self._pending: list[Frame] = []
+        self._t_last: float | None = None
+        self._offset = 0.0  # stream clock → continuous session clock
+        self._rebase = False
+        self._lost_wall: float | None = None  # monotonic time of the current outage's start
+        self._failures = 0
+        self._delays = backoff_delays()
+
+    def _open(self) -> Capture | None:
+        cap = self._opener(self._target, self._api, self._params)
+        if cap.isOpened():
+            return cap
+        cap.release()
+        return None
+
+    def _emit(self, kind: EventKind, detail: str, retry_in_s: float | None = None) -> None:
+        event = SourceEvent(kind, self.name, self._t_last, detail, retry_in_s)
+        log.warning("%s: %s (%s)", self.name, kind, detail)
+        if kind != "source_resumed":
+            self.warnings.append(f"{self.name}: {kind} at t={self._t_last}: {detail}")
+        if self.on_event is not None:
+            self.on_event(event)
+
+    def _time(self, cap: Capture) -> float:
+        if self.clock == "wall":
+            return time.time()
+        t = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        if self._rebase and self._t_last is not None and self._lost_wall is not None:
+            self._offset = self._t_last + (time.monotonic() - self._lost_wall) - t
+        self._rebase = False
+        return t + self._offset
+
+    def _read(self) -> Frame | None:
+        if self._cap is None:
+            return None
+        ok, image = self._cap.read()
+        if not ok or image is None:
+            return None
+        t = self._time(self._cap)
+        if image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        return ArrayFrame(t, image)
+
+    def _reconnect(self) -> bool:
+        """Reopen with back-off; False once ``retries`` attempts in a row have failed."""
+        self.close()
+        if self._lost_wall is None:
+            self._lost_wall = time.monotonic()
+            self._rebase = True
+        while True:
+            self._failures += 1
+            if self.retries is not None and self._failures > self.retries:
+                self._emit("source_ended", f"gave up after {self.retries} reconnect attempts")
+                return False
+            delay = next(self._delays)
+            self._emit("source_lost", f"no frame; reconnect attempt {self._failures}", delay)
+            self._sleep(delay)
+            self._cap = self._open()
+            if self._cap is not None:
+                return True
+
+    def _resumed(self) -> None:
+        assert self._lost_wall is not None
+        gap = time.monotonic() - self._lost_wall
+        self._lost_wall, self._failures, self._delays = None, 0, backoff_delays()
+        self._emit("source_resumed", f"frames again after {gap:.1f} s")
+
+    def __iter__(self) -> Iterator[Frame]:
+        try:
+            while True:
+                frame = self._pending.pop(0) if self._pending else self._read()
+                if frame is None:
+                    if not self._reconnect():
+                        return
+                    continue
+                self._t_last = frame.t
+                if self._lost_wall is not None:
+                    self._resumed()
+                yield frame
+        finally:
+            self.close()
+
+    def first_frame(self, index: int) -> Frame:
+        """Read ``index + 1`` live frames and return the last (they are replayed, not lost)."""
+        while len(self._pending) <= index:
+            frame = self._read() if self._cap is not None else None
+            if frame is None:
+                raise InputError(f"{self.name}: no frame from the camera or stream")
+            self._pending.append(frame)
+        return self._pending[index]
+
+    def close(self) -> None:
+        """Release the device."""
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
