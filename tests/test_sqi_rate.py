@@ -67,7 +67,7 @@ def test_breath_hold_noise_is_rejected():
     rng = np.random.default_rng(3)
     fs = 30.0
     rejected = 0
-    for seed in range(20):
+    for _ in range(20):
         x = bandpass(rng.standard_normal((int(25 * fs), 10)), fs, (8.0, 35.0), 5)
         sq, _ = assess(x[-int(15 * fs) :], fs)
         rejected += not sq.accepted

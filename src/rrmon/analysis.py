@@ -54,7 +54,7 @@ def make_inputs(
         # paper §III-A: a single input under --modality auto is the RGB camera
         return {Modality.RGB if modality == AUTO else Modality(modality): video}
     if not given:
-        raise UsageError("no input: give a VIDEO or at least one of --rgb/--nir/--thermal/--lowlight")
+        raise UsageError("no input: give a VIDEO or one of --rgb/--nir/--thermal/--lowlight")
     if modality != AUTO and Modality(modality) not in given:
         raise UsageError(f"--modality {modality} but no --{modality} input was given")
     return given
@@ -89,7 +89,7 @@ def choose_input(req: Request, profile: Profile) -> tuple[Modality, str]:
     if len(req.inputs) == 1:
         (modality,) = req.inputs
         why = "single input" + (
-            " treated as the RGB camera" if req.modality == AUTO else f" set by --modality"
+            " treated as the RGB camera" if req.modality == AUTO else " set by --modality"
         )
         return modality, why
     if req.modality != AUTO:
@@ -111,7 +111,8 @@ def build_engine(
             parse_fixed_roi(roi, (1000, 1000))  # syntax check before any decoding
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-        return Engine(profile, modality, fixed_roi=lambda shape: parse_fixed_roi(roi, shape), timer=timer)
+        fixed = lambda shape: parse_fixed_roi(roi, shape)  # noqa: E731
+        return Engine(profile, modality, fixed_roi=fixed, timer=timer)
     return Engine(profile, modality, pose=pose_for(profile), timer=timer)
 
 

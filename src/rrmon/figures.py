@@ -63,8 +63,12 @@ def save_signals_png(
     fig, ax = plt.subplots(figsize=(10, 3.2), dpi=110)
     draw_signal_panel(ax, windows, title, rr_bpm)
     ax.text(
-        0.01, 0.02, "red: SQI-rejected windows; ▼ accepted window RR (BPM)",
-        transform=ax.transAxes, fontsize=7, color="0.3",
+        0.01,
+        0.02,
+        "red: SQI-rejected windows; ▼ accepted window RR (BPM)",
+        transform=ax.transAxes,
+        fontsize=7,
+        color="0.3",
     )
     fig.tight_layout()
     with atomic_path(path) as tmp:

@@ -33,14 +33,20 @@ def write_outputs(
     written.append(write_json(out_dir / "report.json", report))
     written.append(write_windows_csv(out_dir / "windows.csv", report))
     title = f"{report['modality']} / {report['platform']} — {Path(report['input']).name}"
-    written.append(save_signals_png(out_dir / "signals.png", engine.windows, title, report["rr_bpm"]))
+    signals = save_signals_png(out_dir / "signals.png", engine.windows, title, report["rr_bpm"])
+    written.append(signals)
     rec = engine.pose_record
     if rec.frame_rgb is not None:
         s = engine.profile.signal
         written.append(
             save_roi_png(
-                out_dir / "roi.png", rec.frame_rgb, engine.roi, rec.person, s.grid_size,
-                s.block_px, blur=blur,
+                out_dir / "roi.png",
+                rec.frame_rgb,
+                engine.roi,
+                rec.person,
+                s.grid_size,
+                s.block_px,
+                blur=blur,
             )
         )
     return written

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal, stats
 
-
 MIN_SAMPLES = 16  # fewer samples in a window cannot hold a respiratory cycle
 
 

@@ -212,4 +212,3 @@ class CameraSource:
         if self._cap is not None:
             self._cap.release()
             self._cap = None
-

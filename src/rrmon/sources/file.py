@@ -19,6 +19,7 @@ from rrmon.frames import ArrayFrame, Frame, YuvFrame
 
 log = logging.getLogger(__name__)
 
+
 def _plane(plane: av.video.plane.VideoPlane, height: int, width: int) -> np.ndarray:
     buf = np.frombuffer(plane, dtype=np.uint8)
     return buf.reshape(-1, plane.line_size)[:height, :width]

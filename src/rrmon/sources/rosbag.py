@@ -143,9 +143,7 @@ class BagSource:
             raise InputError(f"{self.path}: no such bag file or folder")
         self._typestore = get_typestore(Stores.ROS2_HUMBLE)
         with closing(self._reader()) as reader:
-            images = {
-                c.topic: c.msgtype for c in reader.connections if c.msgtype in IMAGE_TYPES
-            }
+            images = {c.topic: c.msgtype for c in reader.connections if c.msgtype in IMAGE_TYPES}
             present = ", ".join(sorted(images)) or "none"
             if topic is None:
                 if len(images) != 1:
