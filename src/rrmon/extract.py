@@ -24,16 +24,22 @@ def channel_for(modality: Modality) -> Channel:
 
 @dataclass(frozen=True, slots=True)
 class BlockGrid:
-    """Block positions for one ROI: the enclosing crop and per-block pixel indices."""
+    """Block positions for one ROI as frame pixel indices, ready for one gather."""
 
-    crop: Box
-    rows: np.ndarray  # (n_blocks, block) row indices relative to the crop
-    cols: np.ndarray  # (n_blocks, block) column indices relative to the crop
+    rows: np.ndarray  # (n_blocks, block, 1) row indices
+    cols: np.ndarray  # (n_blocks, 1, block) column indices
     centres: np.ndarray  # (n_blocks, 2) x, y in frame pixels
 
     @property
     def size(self) -> int:
         return self.rows.shape[0]
+
+    def boxes(self) -> list[Box]:
+        """Each block as (x0, y0, x1, y1), for drawing."""
+        return [
+            (int(c[0, 0]), int(r[0, 0]), int(c[0, -1]) + 1, int(r[-1, 0]) + 1)
+            for r, c in zip(self.rows, self.cols, strict=True)
+        ]
 
 
 def block_grid(roi: Box, shape: tuple[int, int], grid_size: int, block_px: int) -> BlockGrid:
@@ -47,19 +53,12 @@ def block_grid(roi: Box, shape: tuple[int, int], grid_size: int, block_px: int) 
     centres = np.stack([gx.ravel(), gy.ravel()], axis=1)
     left = np.clip(np.round(centres[:, 0] - b / 2).astype(int), 0, w - b)
     top = np.clip(np.round(centres[:, 1] - b / 2).astype(int), 0, h - b)
-    crop = (int(left.min()), int(top.min()), int(left.max()) + b, int(top.max()) + b)
     offs = np.arange(b)
-    rows = (top - crop[1])[:, None] + offs[None, :]
-    cols = (left - crop[0])[:, None] + offs[None, :]
-    return BlockGrid(crop=crop, rows=rows, cols=cols, centres=centres)
-
-
-def block_means(plane: np.ndarray, grid: BlockGrid) -> np.ndarray:
-    """Mean of every block of ``plane`` (the crop), one vectorised gather: shape (n_blocks,)."""
-    blocks = plane[grid.rows[:, :, None], grid.cols[:, None, :]]
-    return blocks.mean(axis=(1, 2), dtype=np.float64)
+    rows = (top[:, None] + offs[None, :])[:, :, None]
+    cols = (left[:, None] + offs[None, :])[:, None, :]
+    return BlockGrid(rows=rows, cols=cols, centres=centres)
 
 
 def sample_frame(frame: Frame, grid: BlockGrid, channel: Channel) -> np.ndarray:
-    """One sample row of the 64 block signals for ``frame``."""
-    return block_means(frame.region(channel, grid.crop), grid)
+    """One sample row of the block signals: each block's mean, one vectorised gather."""
+    return frame.block_means(channel, grid.rows, grid.cols)

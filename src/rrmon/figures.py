@@ -145,10 +145,8 @@ def save_roi_png(
     if roi is not None:
         x0, y0, x1, y1 = roi
         cv2.rectangle(img, (x0, y0), (x1, y1), (0, 255, 0), thick + 1)
-        grid = block_grid(roi, img.shape[:2], grid_size, block_px)
-        for r, c in zip(grid.rows, grid.cols, strict=True):
-            gx0, gy0 = grid.crop[0] + c[0], grid.crop[1] + r[0]
-            cv2.rectangle(img, (gx0, gy0), (gx0 + len(c) - 1, gy0 + len(r) - 1), (255, 255, 0), 1)
+        for bx0, by0, bx1, by1 in block_grid(roi, img.shape[:2], grid_size, block_px).boxes():
+            cv2.rectangle(img, (bx0, by0), (bx1 - 1, by1 - 1), (255, 255, 0), 1)
     with atomic_path(path) as tmp:
         cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     return Path(path)

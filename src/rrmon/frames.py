@@ -7,8 +7,9 @@ A frame is a timestamp in seconds from the source's own clock (container PTS, RO
 * ``YuvFrame`` keeps a decoder's Y, U, V planes and converts only the pixels asked for,
   so the per-frame cost of a 1080p video is a crop, not a full colour conversion.
 
-``region(channel, box)`` is the only per-frame accessor the signal stage uses: the green
-channel for RGB, or mean intensity for thermal, low-light and NIR (paper §III-C).
+``block_means(channel, rows, cols)`` is the only per-frame accessor the signal stage
+uses: it reads the pixels of the 64 blocks only, in the green channel for RGB or as mean
+intensity for thermal, low-light and NIR (paper §III-C).
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ class Frame(Protocol):
         """(height, width) in pixels."""
         ...
 
-    def region(self, channel: Channel, box: Box) -> np.ndarray:
-        """The channel's pixels inside ``box`` as a 2-D float32 array."""
+    def block_means(self, channel: Channel, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Mean of each block: ``rows`` (n, b, 1) and ``cols`` (n, 1, b) pixel indices → (n,)."""
         ...
 
     def rgb(self) -> np.ndarray:
@@ -75,13 +76,14 @@ class ArrayFrame:
     def _scale(self) -> float:
         return 1.0 / 257.0 if self.image.dtype == np.uint16 else 1.0
 
-    def region(self, channel: Channel, box: Box) -> np.ndarray:
-        x0, y0, x1, y1 = box
-        crop = self.image[y0:y1, x0:x1]
-        if crop.ndim == 3:
-            crop = crop[..., 1] if channel == "green" else crop.mean(axis=2)
-        out = crop.astype(np.float32) * self._scale()
-        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0, copy=False)
+    def block_means(self, channel: Channel, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        img = self.image
+        if img.ndim == 3:
+            px = img[rows, cols, 1] if channel == "green" else img[rows, cols].mean(axis=-1)
+        else:
+            px = img[rows, cols]
+        px = np.nan_to_num(px.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0, copy=False)
+        return px.mean(axis=(1, 2)) * self._scale()
 
     def rgb(self) -> np.ndarray:
         img = _to_uint8(self.image)
@@ -90,6 +92,20 @@ class ArrayFrame:
     def brightness(self) -> float:
         img = _to_uint8(self.image)
         return float(img.mean())
+
+
+def _plane_means(plane: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Block means of a uint8 plane view: one flat ``take`` through its row stride.
+
+    ``np.take`` on flat indices is several times faster than 2-D fancy indexing, and the
+    strided flat view reads the decoder's buffer in place, without copying the frame.
+    """
+    h, w = plane.shape
+    stride = plane.strides[0]
+    flat = np.lib.stride_tricks.as_strided(plane, shape=((h - 1) * stride + w,), strides=(1,))
+    px = np.take(flat, rows * stride + cols)
+    n = px.shape[0]
+    return px.reshape(n, -1).sum(axis=1, dtype=np.uint32) / float(px[0].size)
 
 
 # BT.601 chroma weights of G = luma - b·(Cb-128) - c·(Cr-128), limited and full range.
@@ -114,18 +130,17 @@ class YuvFrame:
     def _luma_scale(self) -> tuple[float, float]:
         return (1.0, 0.0) if self.full_range else (255.0 / 219.0, 16.0)
 
-    def region(self, channel: Channel, box: Box) -> np.ndarray:
-        x0, y0, x1, y1 = box
+    def block_means(self, channel: Channel, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         gain, offset = self._luma_scale()
-        luma = (self.y[y0:y1, x0:x1].astype(np.float32) - offset) * gain
+        luma = (_plane_means(self.y, rows, cols) - offset) * gain
         if channel == "gray":
             return luma
+        # G is linear in Y, Cb, Cr, so the block mean of G follows from the planes' means;
+        # chroma is subsampled 2×2 and each pixel takes the sample it was coded with
         b, c = _G_FULL if self.full_range else _G_LIMITED
-        # chroma is subsampled 2×2: take the chroma sample of each pixel by index
-        rows = np.arange(y0, y1) // 2
-        cols = np.arange(x0, x1) // 2
-        cb = self.u[rows[:, None], cols[None, :]].astype(np.float32) - 128.0
-        cr = self.v[rows[:, None], cols[None, :]].astype(np.float32) - 128.0
+        r2, c2 = rows // 2, cols // 2
+        cb = _plane_means(self.u, r2, c2) - 128.0
+        cr = _plane_means(self.v, r2, c2) - 128.0
         return luma - b * cb - c * cr
 
     def rgb(self) -> np.ndarray:
