@@ -1,0 +1,107 @@
+"""Several cameras: merged order, live switching with hysteresis, ROS 2 without rclpy."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rrmon.config import Modality, load_profile
+from rrmon.errors import InputError, UsageError
+from rrmon.frames import ArrayFrame
+from rrmon.sources import open_source
+from rrmon.sources.multi import ModalitySwitcher, MultiSource
+
+
+class Recorded:
+    live = False
+    expected_frames = None
+
+    def __init__(self, name: str, times: list[float]) -> None:
+        self.name, self.times, self.warnings = name, times, []
+
+    def __iter__(self):
+        return (ArrayFrame(t, np.zeros((4, 4), np.uint8)) for t in self.times)
+
+    def first_frame(self, index: int) -> ArrayFrame:
+        return ArrayFrame(self.times[index], np.zeros((4, 4), np.uint8))
+
+
+class Live(Recorded):
+    live = True
+
+
+def _gray(level: float, t: float = 0.0) -> ArrayFrame:
+    return ArrayFrame(t, np.full((4, 4), level, np.uint8))
+
+
+def test_recordings_are_merged_in_time_order() -> None:
+    merged = MultiSource(
+        {Modality.RGB: Recorded("a", [0.0, 0.2, 0.4]), Modality.NIR: Recorded("b", [0.1, 0.3])}
+    )
+    assert [(str(m), f.t) for m, f in merged] == [
+        ("rgb", 0.0), ("nir", 0.1), ("rgb", 0.2), ("nir", 0.3), ("rgb", 0.4)
+    ]  # fmt: skip
+
+
+def test_live_sources_are_read_in_threads() -> None:
+    merged = MultiSource({Modality.RGB: Live("a", [0.0, 0.1]), Modality.NIR: Live("b", [0.05])})
+    assert sorted(f.t for _m, f in merged) == [0.0, 0.05, 0.1]
+
+
+def test_live_and_recorded_do_not_mix() -> None:
+    with pytest.raises(UsageError, match="mix"):
+        MultiSource({Modality.RGB: Live("a", []), Modality.NIR: Recorded("b", [])})
+
+
+def test_light_off_moves_spot_from_rgb_to_nir_once() -> None:
+    profile = load_profile("spot")
+    sw = ModalitySwitcher(profile, [Modality.RGB, Modality.NIR], Modality.RGB, every_s=1.0)
+    levels = [120] * 5 + [30] * 6
+    switches = [sw.observe(Modality.RGB, _gray(b), float(t)) for t, b in enumerate(levels)]
+    done = [s for s in switches if s is not None]
+    assert len(done) == 1 and done[0].target == Modality.NIR
+    assert done[0].t == 6.0, "two checks in a row must agree"
+    assert sw.current == Modality.NIR
+
+
+def test_flicker_near_the_threshold_does_not_switch() -> None:
+    profile = load_profile("spot")
+    sw = ModalitySwitcher(profile, [Modality.RGB, Modality.NIR], Modality.RGB, every_s=1.0)
+    for t, b in enumerate([62, 57, 63, 55, 61, 58, 64, 20, 90]):
+        assert sw.observe(Modality.RGB, _gray(b), float(t)) is None
+    assert sw.switches == []
+
+
+def test_only_the_probe_camera_is_checked() -> None:
+    profile = load_profile("spot")
+    sw = ModalitySwitcher(profile, [Modality.RGB, Modality.NIR], Modality.RGB, every_s=0.0)
+    for t in range(4):
+        assert sw.observe(Modality.NIR, _gray(5), float(t)) is None
+
+
+def test_ros2_without_rclpy_says_to_source_ros(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "rclpy", None)
+    with pytest.raises(InputError, match="rclpy cannot be imported.*source"):
+        open_source("ros2:/camera/image")
+    from rrmon.sources.ros2 import Ros2Publisher
+
+    with pytest.raises(InputError, match="ROS 2 is not available"):
+        Ros2Publisher("/rrmon")
+
+
+def test_monitor_on_ros2_without_rclpy_exits_3(monkeypatch: pytest.MonkeyPatch) -> None:
+    import typer
+
+    from rrmon.commands import monitor
+    from rrmon.errors import RrmonError
+
+    monkeypatch.setitem(sys.modules, "rclpy", None)
+    app = typer.Typer()
+    monitor.register(app)
+    app.command("noop")(lambda: None)  # keep "monitor" a sub-command
+    result = CliRunner().invoke(app, ["monitor", "ros2:/camera/image", "--roi", "0,0,1,1"])
+    assert isinstance(result.exception, RrmonError) and result.exception.exit_code == 3
+    assert "source your ros 2 installation" in str(result.exception).lower()
