@@ -1,0 +1,101 @@
+"""``rrmon evaluate``: a study manifest in, the paper's results tables and figures out.
+
+``rrmon evaluate MANIFEST --out DIR`` runs every session on local worker processes
+(``--workers``) or an existing Dask cluster (``--scheduler``); ``--simulate-grid DIR``
+first writes the paper's study design with the simulator (``rrmon.evaluate.grid``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from rrmon.errors import UsageError
+from rrmon.evaluate import Options, Summary, evaluate
+from rrmon.evaluate.study import DEFAULT_GROUP_BY
+
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _resolution(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--resolution must look like 480x270, got {text!r}") from None
+    return w, h
+
+
+def _print(summary: Summary, out: Path) -> None:
+    console.print(
+        f"{summary.sessions} sessions: {summary.computed} analysed, {summary.cached} from "
+        f"cache, {summary.failed} failed",
+        highlight=False,
+    )
+    for p in summary.bad_rows:
+        console.print(f"[yellow]manifest[/] {p}", highlight=False)
+    for sid, msg in summary.errors:
+        console.print(f"[yellow]error[/] {sid}: {msg}", highlight=False)
+    tables = out / "tables.md"
+    if tables.is_file():
+        typer.echo(tables.read_text())  # plain: Markdown must not be re-wrapped
+    console.print(f"wrote {len(summary.files)} files to {out}", highlight=False)
+
+
+def evaluate_command(
+    manifest: Path = typer.Argument(None, help="CSV or YAML manifest, one row per session."),
+    out: Path = typer.Option(None, help="Output folder (default: the --simulate-grid DIR)."),
+    workers: int = typer.Option(2, min=1, help="Local worker processes."),
+    scheduler: str = typer.Option(None, help="Dask scheduler address, e.g. tcp://host:8786."),
+    force: bool = typer.Option(False, "--force", help="Recompute cached sessions."),
+    config: Path = typer.Option(None, help="YAML file overriding profile settings."),
+    pose_model: str = typer.Option(None, "--pose-model", help="Pose weights: path or name."),
+    device: str = typer.Option(None, help="Pose device: cpu, cuda, cuda:0 …"),
+    group_by: str = typer.Option(
+        ",".join(DEFAULT_GROUP_BY), help="Manifest columns that define the table groups."
+    ),
+    panels: int = typer.Option(9, min=0, help="Sessions in the signal figure."),
+    simulate_grid: Path = typer.Option(
+        None, "--simulate-grid", help="First simulate the paper's study design into DIR."
+    ),
+    grid_scale: float = typer.Option(
+        1.0, min=0.01, max=10.0, help="Multiply the paper's session counts (grid)."
+    ),
+    duration: float = typer.Option(70.0, min=16.0, help="Seconds per simulated session."),
+    resolution: str = typer.Option(None, help="Simulated video size, e.g. 480x270."),
+    fps: float = typer.Option(None, help="Simulated frame rate (default: each camera's)."),
+) -> None:
+    """Evaluate a study: every session through the engine, then the paper's tables."""
+    if simulate_grid is None and manifest is None:
+        raise UsageError("give a MANIFEST, or --simulate-grid DIR to simulate the paper's study")
+    if simulate_grid is not None and manifest is not None:
+        raise UsageError("give either a MANIFEST or --simulate-grid DIR, not both")
+    if simulate_grid is not None:
+        from rrmon.evaluate.grid import paper_grid, write_grid
+
+        grid = paper_grid(grid_scale, duration, _resolution(resolution), fps)
+        err_console.print(f"simulating {len(grid)} sessions into {simulate_grid}")
+        manifest = write_grid(simulate_grid, grid, workers, err_console)
+    out = out or simulate_grid
+    if out is None:
+        raise UsageError("--out DIR is required with a MANIFEST")
+    opt = Options(
+        config_file=config,
+        pose_model=pose_model,
+        device=device,
+        workers=workers,
+        scheduler=scheduler,
+        force=force,
+        panels=panels,
+        group_by=tuple(k.strip() for k in group_by.split(",") if k.strip()),
+    )
+    _print(evaluate(manifest, out, opt, err_console), out)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``evaluate`` to the app."""
+    app.command("evaluate")(evaluate_command)

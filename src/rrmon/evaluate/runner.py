@@ -1,0 +1,182 @@
+"""Running sessions in parallel: local worker processes or an existing Dask cluster.
+
+Each session is one task calling ``rrmon.analysis.analyze``, the engine behind
+``rrmon analyze``. A task never raises: a session that fails becomes a result with its
+error message, so one bad recording never stops the others. Results reach the caller
+(``on_result``, in the calling process) as they finish, which is where they are cached.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import socket
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from rrmon.analysis import Request, analyze
+from rrmon.errors import RrmonError
+
+Result = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One session to analyse: its cache key, the request and a label for messages."""
+
+    key: str
+    request: Request
+    label: str
+
+
+def run_session(req: Request) -> Result:
+    """Analyse one session; never raises (errors come back as ``ok: False``).
+
+    The result holds the report and, per window, the strongest band-passed signal
+    (``traces``: [t, y] at 10 Hz) that the signal figure draws.
+    """
+    t0 = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        report, engine = analyze(req)
+    except RrmonError as exc:
+        return {"ok": False, "error": str(exc), "worker": worker}
+    except Exception as exc:  # a session must not take the study down with it
+        return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "worker": worker}
+    traces = [[w.trace_t.tolist(), w.trace_y.tolist()] for w in engine.windows]
+    elapsed = round(time.perf_counter() - t0, 3)
+    return {"ok": True, "report": report, "traces": traces, "elapsed_s": elapsed, "worker": worker}
+
+
+def _init_worker(threads: int) -> None:
+    """Share the machine's cores between workers instead of each taking all of them."""
+    import cv2
+    import torch
+
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
+
+
+def mp_context() -> multiprocessing.context.BaseContext:
+    """forkserver where available: workers fork from a server that imported rrmon once."""
+    if sys.platform.startswith("linux"):
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["rrmon.analysis"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _local(jobs: Sequence[Job], workers: int) -> Iterator[tuple[Job, Result]]:
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp_context(), initializer=_init_worker, initargs=(threads,)
+    )
+    pending: dict[Future, Job] = {pool.submit(run_session, j.request): j for j in jobs}
+    try:
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                job = pending.pop(fut)
+                yield job, _outcome(fut.result)
+    finally:
+        pool.shutdown(wait=not pending, cancel_futures=True)
+
+
+def _dask(jobs: Sequence[Job], address: str) -> Iterator[tuple[Job, Result]]:
+    from dask.distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise RrmonError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        futures = {
+            client.submit(run_session, j.request, key=f"rrmon-session-{j.key}", pure=False): j
+            for j in jobs
+        }
+        for fut in as_completed(futures):
+            job = futures[fut]
+            yield job, _outcome(fut.result)
+    finally:
+        client.close()
+
+
+def _outcome(get: Callable[[], Result]) -> Result:
+    """A task's result; a worker that died becomes an error result (not cached)."""
+    try:
+        return get()
+    except Exception as exc:
+        return {
+            "ok": False,
+            "error": f"worker failed: {type(exc).__name__}: {exc}",
+            "transient": True,
+        }
+
+
+@contextmanager
+def _progress(total: int, cached: int, console: Console | None) -> Iterator[Callable[..., None]]:
+    """A progress bar with done / failed / remaining and ETA; yields its update function."""
+    progress = Progress(
+        TextColumn("[bold]evaluate[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn(
+            "done {task.fields[done]} · failed {task.fields[failed]} · "
+            "remaining {task.fields[remaining]} · cached {task.fields[cached]}"
+        ),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console or Console(stderr=True),
+        disable=console is None and not sys.stderr.isatty(),
+    )
+    counts = {"done": 0, "failed": 0}
+    with progress:
+        task: TaskID = progress.add_task(
+            "sessions", total=total, cached=cached, remaining=total, **counts
+        )
+
+        def update(ok: bool) -> None:
+            counts["done" if ok else "failed"] += 1
+            finished = counts["done"] + counts["failed"]
+            progress.update(task, completed=finished, remaining=total - finished, **counts)
+
+        yield update
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    on_result: Callable[[Job, Result], None],
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+    cached: int = 0,
+    console: Console | None = None,
+) -> None:
+    """Run ``jobs`` locally (``workers`` processes) or on the Dask cluster at ``scheduler``.
+
+    ``on_result`` is called in this process for each finished job, in completion order.
+    """
+    if not jobs:
+        return
+    stream = _dask(jobs, scheduler) if scheduler else _local(jobs, min(workers, len(jobs)))
+    with _progress(len(jobs), cached, console) as update:
+        for job, result in stream:
+            on_result(job, result)
+            update(bool(result.get("ok")))

@@ -1,0 +1,351 @@
+"""The paper's results tables, computed from evaluated sessions (Markdown and CSV).
+
+1. Dataset composition: sessions per modality/platform × distance (paper Table
+   "Dataset Composition Across Modalities, Platforms, and Distances").
+2. SQI validity: mean valid-window % per group × distance and the estimated BPM
+   (paper Table "Modality-Specific SQI Validity and Estimated RR Across Distances").
+3. Operational envelope per modality × distance: ✓ works, • works except the lying pose,
+   × fails; poses covered and failure stages (paper Table "Modality-Specific Operational
+   Distance and Pose Coverage", §V-B).
+4. Protocol check: breath-hold rejection, normal and deep acceptance, RR per phase
+   (paper §IV protocol and the multi-panel signal figure).
+5. Reference metrics: MAE, RMSE, Pearson r, Bland–Altman bias and 95 % limits, per
+   group and overall, for final (session) and window rates.
+
+A session "works" when its report status is ``ok`` (at least one accepted window); a
+pose works in a cell when at least half of its sessions there work.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from rrmon.config import Modality
+from rrmon.evaluate.manifest import POSES
+from rrmon.evaluate.metrics import agreement
+from rrmon.evaluate.outcome import MODALITY_LABEL, PLATFORM_LETTER, Outcome
+from rrmon.report import atomic_write_text, write_csv
+
+WORKS, WORKS_BUT_LYING, FAILS, EMPTY = "✓", "•", "×", "–"
+FAILURE_TEXT = {
+    "pose_detection": "pose detection failed",
+    "keypoint_alignment": "keypoint alignment failed",
+    "sqi": "all windows SQI-rejected",
+}
+_MODALITY_ORDER = {str(m): i for i, m in enumerate(Modality)}
+_PLATFORM_ORDER = {p: i for i, p in enumerate(("spot", "vision60", "husky", "generic"))}
+
+
+@dataclass(frozen=True)
+class Table:
+    """A titled table of text cells; ``name`` is its file name without extension."""
+
+    name: str
+    title: str
+    columns: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    note: str = ""
+
+    def markdown(self) -> str:
+        """A GitHub-flavoured Markdown table with its title (and note) above it."""
+        lines = [f"**{self.title}**", ""]
+        if self.note:
+            lines += [self.note, ""]
+        lines.append("| " + " | ".join(self.columns) + " |")
+        lines.append("|" + "|".join("---" for _ in self.columns) + "|")
+        lines += ["| " + " | ".join(r) + " |" for r in self.rows]
+        return "\n".join(lines) + "\n"
+
+    def write(self, out: Path) -> list[Path]:
+        """``<name>.md`` and ``<name>.csv`` in ``out``."""
+        md = atomic_write_text(out / f"{self.name}.md", self.markdown())
+        rows = [dict(zip(self.columns, r, strict=True)) for r in self.rows]
+        return [md, write_csv(out / f"{self.name}.csv", rows, self.columns)]
+
+
+def _fmt(v: float | None, nd: int = 1) -> str:
+    return "" if v is None else f"{v:.{nd}f}"
+
+
+def _pct(part: int, whole: int) -> str:
+    return _fmt(100.0 * part / whole) if whole else ""
+
+
+def _median(values: Iterable[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return statistics.median(vals) if vals else None
+
+
+def _distances(outcomes: Sequence[Outcome]) -> list[float]:
+    return sorted({o.session.distance_m for o in outcomes if o.session.distance_m is not None})
+
+
+def _dist_label(d: float) -> str:
+    return f"{d:g}m"
+
+
+def _sort_key(o: Outcome) -> tuple[int, int]:
+    return (
+        _MODALITY_ORDER.get(str(o.session.modality), 99),
+        _PLATFORM_ORDER.get(o.session.platform, 99),
+    )
+
+
+def _grouped(
+    outcomes: Sequence[Outcome], label: Callable[[Outcome], str]
+) -> dict[str, list[Outcome]]:
+    """Outcomes by row label, rows in the paper's modality/platform order."""
+    groups: dict[str, list[Outcome]] = defaultdict(list)
+    for o in sorted(outcomes, key=_sort_key):
+        groups[label(o)].append(o)
+    return groups
+
+
+def _modality_row(o: Outcome) -> str:
+    return MODALITY_LABEL.get(str(o.session.modality), str(o.session.modality))
+
+
+def _platforms(group: Sequence[Outcome]) -> str:
+    names = dict.fromkeys(
+        PLATFORM_LETTER.get(o.session.platform, o.session.platform) for o in group
+    )
+    return ",".join(names)
+
+
+def dataset_composition(outcomes: Sequence[Outcome]) -> Table:
+    """Table 1: sessions per modality/platform × distance, with totals."""
+    dists = _distances(outcomes)
+    rows = []
+    for mod, group in _grouped(outcomes, _modality_row).items():
+        counts = Counter(o.session.distance_m for o in group)
+        rows.append(
+            (f"{mod} / {_platforms(group)}", *(str(counts[d]) for d in dists), str(len(group)))
+        )
+    rows.append(("Total sessions", *("" for _ in dists), str(len(outcomes))))
+    return Table(
+        "table1_dataset",
+        "Table 1. Dataset composition across modalities, platforms and distances",
+        ("Modality / Platform", *map(_dist_label, dists), "Total"),
+        tuple(rows),
+    )
+
+
+def sqi_validity(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> Table:
+    """Table 2: mean valid-window % per group × distance, and the median estimated BPM."""
+    done = [o for o in outcomes if o.analysed]
+    dists = _distances(done)
+    rows = []
+    for label, group in _grouped(done, lambda o: o.group(group_by)).items():
+        cells = []
+        for d in dists:
+            vals = [o.get("valid_window_fraction") for o in group if o.session.distance_m == d]
+            cells.append(_fmt(100.0 * statistics.fmean(vals)) if vals else EMPTY)
+        rows.append((label, *cells, _fmt(_median(o.get("rr_bpm") for o in group))))
+    return Table(
+        "table2_sqi_validity",
+        "Table 2. SQI validity (valid windows, %) and estimated RR across distances",
+        (
+            " / ".join(k.replace("_", " ").title() for k in group_by),
+            *map(_dist_label, dists),
+            "Est. BPM",
+        ),
+        tuple(rows),
+        note="Valid windows: mean share of SQI-accepted windows per session. "
+        "Est. BPM: median of the sessions' final rates.",
+    )
+
+
+def _pose_works(group: Sequence[Outcome]) -> dict[str, bool]:
+    by_pose: dict[str, list[bool]] = defaultdict(list)
+    for o in group:
+        by_pose[o.session.pose or "unknown"].append(o.ok)
+    return {p: 2 * sum(v) >= len(v) for p, v in by_pose.items()}
+
+
+def envelope_mark(group: Sequence[Outcome]) -> str:
+    """✓, • or × for one modality × distance cell (see the module docstring)."""
+    if not group:
+        return EMPTY
+    works = _pose_works(group)
+    if all(works.values()):
+        return WORKS
+    others = [v for p, v in works.items() if p != "lying"]
+    if "lying" in works and not works["lying"] and others and all(others):
+        return WORKS_BUT_LYING
+    return FAILS
+
+
+def _failure_text(group: Sequence[Outcome]) -> str:
+    failed = [o for o in group if not o.ok]
+    if not failed:
+        return ""
+    stage = Counter(o.get("failure_stage") or o.get("status") or "error" for o in failed)
+    top, _ = stage.most_common(1)[0]
+    poses = sorted({o.session.pose or "unknown" for o in failed}, key=_pose_rank)
+    return f"{'/'.join(poses)}: {FAILURE_TEXT.get(top, top)}"
+
+
+def _pose_rank(p: str) -> int:
+    return POSES.index(p) if p in POSES else len(POSES)
+
+
+def operational_envelope(outcomes: Sequence[Outcome]) -> Table:
+    """Table 3: ✓ / • / × per modality × distance, poses covered, failure stages."""
+    done = [o for o in outcomes if o.analysed]
+    dists = _distances(done)
+    rows = []
+    for mod, group in _grouped(done, _modality_row).items():
+        marks, failures = [], []
+        for d in dists:
+            cell = [o for o in group if o.session.distance_m == d]
+            marks.append(envelope_mark(cell))
+            if text := _failure_text(cell):
+                failures.append(f"{_dist_label(d)} {text}")
+        covered = sorted({o.session.pose for o in group if o.ok and o.session.pose}, key=_pose_rank)
+        rows.append(
+            (
+                mod,
+                _platforms(group),
+                *marks,
+                ", ".join(p.title() for p in covered) or "none",
+                "; ".join(failures),
+            )
+        )
+    return Table(
+        "table3_envelope",
+        "Table 3. Operational distance and pose coverage",
+        ("Modality", "Platform", *map(_dist_label, dists), "Poses", "Failure stage"),
+        tuple(rows),
+        note=f"{WORKS} works; {WORKS_BUT_LYING} works except the lying pose; {FAILS} fails; "
+        f"{EMPTY} no sessions. Poses: those with an RR at some distance.",
+    )
+
+
+PHASES = ("normal", "hold", "deep")
+
+
+def protocol_check(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> Table:
+    """Table 4: hold-window rejection, normal/deep acceptance and RR per phase."""
+    with_phases = [o for o in outcomes if o.analysed and o.truth.phases]
+    groups = dict(_grouped(with_phases, lambda o: o.group(group_by)))
+    groups["Overall"] = list(with_phases)
+    rows = []
+    for label, group in groups.items():
+        ws = [w for o in group for w in o.windows]
+        by = {p: [w for w in ws if w.phase == p] for p in PHASES}
+        acc = {p: sum(w.accepted for w in by[p]) for p in PHASES}
+        rr = {p: _median(w.rr_bpm for w in by[p] if w.accepted) for p in PHASES}
+        ref = {p: _median(w.reference_rr_bpm for w in by[p]) for p in ("normal", "deep")}
+        rows.append(
+            (
+                label,
+                str(len(group)),
+                str(len(by["hold"])),
+                _pct(len(by["hold"]) - acc["hold"], len(by["hold"])),
+                str(len(by["normal"])),
+                _pct(acc["normal"], len(by["normal"])),
+                str(len(by["deep"])),
+                _pct(acc["deep"], len(by["deep"])),
+                _fmt(rr["normal"]),
+                _fmt(ref["normal"]),
+                _fmt(rr["deep"]),
+                _fmt(ref["deep"]),
+                _fmt(rr["hold"]),
+            )
+        )
+    return Table(
+        "table4_protocol",
+        "Table 4. Breathing-protocol check (normal 0–30 s, hold 30–50 s, deep 50–70 s)",
+        (
+            "Group",
+            "Sessions",
+            "Hold win.",
+            "Hold rejected %",
+            "Normal win.",
+            "Normal accepted %",
+            "Deep win.",
+            "Deep accepted %",
+            "RR normal",
+            "Ref normal",
+            "RR deep",
+            "Ref deep",
+            "RR hold",
+        ),
+        tuple(rows),
+        note="A window belongs to a phase when more than half of it lies in that phase. "
+        "RR: median of the accepted windows' rates (BPM); Ref: median reference rate.",
+    )
+
+
+def reference_metrics(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> Table:
+    """Table 5: agreement with the reference per group and overall, session and window."""
+    with_ref = [o for o in outcomes if o.analysed and o.reference_rr_bpm is not None]
+    groups = dict(_grouped(with_ref, lambda o: o.group(group_by)))
+    groups["Overall"] = list(with_ref)
+    rows = []
+    for label, group in groups.items():
+        pairs = {
+            "session": [(o.get("rr_bpm"), o.reference_rr_bpm) for o in group],
+            "window": [
+                (w.rr_bpm, w.reference_rr_bpm)
+                for o in group
+                for w in o.windows
+                if w.accepted and w.rr_bpm is not None and w.reference_rr_bpm is not None
+            ],
+        }
+        for level, pr in pairs.items():
+            est = [float("nan") if e is None else e for e, _ in pr]
+            a = agreement(est, [r for _, r in pr])
+            missing = sum(e is None for e, _ in pr)
+            rows.append(
+                (
+                    label,
+                    level,
+                    str(a.n),
+                    str(missing),
+                    _fmt(a.mae, 2),
+                    _fmt(a.rmse, 2),
+                    _fmt(a.pearson_r, 3),
+                    _fmt(a.bias, 2),
+                    _fmt(a.loa_low, 2),
+                    _fmt(a.loa_high, 2),
+                )
+            )
+    return Table(
+        "table5_reference",
+        "Table 5. Agreement with the reference rate (BPM)",
+        (
+            "Group",
+            "Level",
+            "n",
+            "No estimate",
+            "MAE",
+            "RMSE",
+            "Pearson r",
+            "Bias",
+            "LoA low",
+            "LoA high",
+        ),
+        tuple(rows),
+        note="Session: final RR vs the session reference; window: accepted windows vs the "
+        "window reference. Bias and 95 % limits of agreement (Bland–Altman): estimate − "
+        "reference.",
+    )
+
+
+def all_tables(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> list[Table]:
+    """Tables 1–5; tables 4 and 5 only where phases or references exist."""
+    tables = [
+        dataset_composition(outcomes),
+        sqi_validity(outcomes, group_by),
+        operational_envelope(outcomes),
+    ]
+    if any(o.truth.phases for o in outcomes if o.analysed):
+        tables.append(protocol_check(outcomes, group_by))
+    if any(o.reference_rr_bpm is not None for o in outcomes if o.analysed):
+        tables.append(reference_metrics(outcomes, group_by))
+    return tables
