@@ -31,7 +31,7 @@ from rich.progress import (
 )
 
 from rrmon.analysis import Request, analyze
-from rrmon.errors import RrmonError
+from rrmon.errors import RrmonError, UsageError
 
 Result = dict[str, Any]
 
@@ -104,7 +104,7 @@ def _dask(jobs: Sequence[Job], address: str) -> Iterator[tuple[Job, Result]]:
     try:
         client = Client(address, timeout="20s")
     except (OSError, TimeoutError) as exc:
-        raise RrmonError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        raise UsageError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
         futures = {
             client.submit(run_session, j.request, key=f"rrmon-session-{j.key}", pure=False): j
