@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import zip_longest
 from pathlib import Path
 
 import matplotlib
@@ -70,7 +71,7 @@ def bland_altman_png(path: Path, outcomes: Sequence[Outcome], group_by: tuple[st
     ax.set_ylabel("estimate − reference (BPM)")
     ax.set_title(f"Bland–Altman, n = {a.n} sessions", fontsize=10)
     if pairs:
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="best")
     return _save(fig, path)
 
 
@@ -94,18 +95,21 @@ def scatter_png(path: Path, outcomes: Sequence[Outcome], group_by: tuple[str, ..
 
 def choose_panels(outcomes: Sequence[Outcome], limit: int) -> list[Outcome]:
     """Sessions for the signal figure: those marked ``panel`` in the manifest, else one per
-    modality/platform/distance (preferring the paper protocol), at most ``limit``."""
+    modality/platform/distance (preferring the paper protocol), taken in turn from each
+    modality/platform so that every one shows, at most ``limit``."""
     analysed = [o for o in outcomes if o.analysed and o.windows]
     marked = [
-        o for o in analysed if o.session.extra.get("panel", "").lower() in ("1", "true", "yes", "y")
+        o for o in analysed if o.session.extra.get("panel", "").lower() in ("1", "true", "yes")
     ]
     if marked:
         return marked[:limit]
-    picks: dict[tuple, Outcome] = {}
+    groups: dict[tuple, dict[float | None, Outcome]] = {}
     for o in sorted(analysed, key=lambda o: not o.truth.phases):
         s = o.session
-        picks.setdefault((str(s.modality), s.platform, s.distance_m), o)
-    return list(picks.values())[:limit]
+        groups.setdefault((str(s.modality), s.platform), {}).setdefault(s.distance_m, o)
+    columns = [list(by_distance.values()) for by_distance in groups.values()]
+    turns = zip_longest(*columns)
+    return [o for turn in turns for o in turn if o is not None][:limit]
 
 
 def signals_png(path: Path, chosen: Sequence[Outcome]) -> Path:
