@@ -1,0 +1,75 @@
+"""``rrmon simulate`` on the command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from rrmon import cli
+
+pytestmark = pytest.mark.slow
+
+
+def _run(monkeypatch, *args: str) -> int:
+    monkeypatch.setattr(sys, "argv", ["rrmon", "simulate", *args])
+    try:
+        cli.main()
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
+
+
+def test_simulate_writes_video_and_truth(tmp_path, monkeypatch) -> None:
+    out = tmp_path / "out.mp4"
+    code = _run(
+        monkeypatch,
+        str(out),
+        "--modality",
+        "nir",
+        "--resolution",
+        "160x96",
+        "--fps",
+        "10",
+        "--duration",
+        "2",
+        "--breathing",
+        "steady:14",
+        "--seed",
+        "1",
+    )
+    assert code == 0
+    doc = json.loads(out.with_suffix(".json").read_text())
+    assert doc["camera"]["name"] == "spot-nir"
+    assert doc["scenario"]["resolution"] == [160, 96]
+    assert len(doc["truth"]["rate_bpm"]) == 2
+
+
+def test_simulate_several_modalities(tmp_path, monkeypatch) -> None:
+    code = _run(
+        monkeypatch,
+        str(tmp_path / "rec"),
+        "--modalities",
+        "rgb,lowlight",
+        "--resolution",
+        "160x96",
+        "--fps",
+        "10",
+        "--duration",
+        "1",
+    )
+    assert code == 0
+    assert sorted(p.name for p in (tmp_path / "rec").iterdir()) == [
+        "lowlight.json",
+        "lowlight.mp4",
+        "rgb.json",
+        "rgb.mp4",
+    ]
+
+
+@pytest.mark.parametrize(
+    "args", [["--distance", "12"], ["--modality", "sonar"], ["--resolution", "big"]]
+)
+def test_bad_options_exit_with_usage_code(tmp_path, monkeypatch, args) -> None:
+    assert _run(monkeypatch, str(tmp_path / "x.mp4"), "--duration", "1", *args) == 2
