@@ -167,6 +167,7 @@ def test_make_test_video_returns_truth(tmp_path) -> None:
     )
     assert truth["truth"]["expected_rr_bpm"] == pytest.approx(20.0, rel=0.1)
     assert truth["frames"] == 30
+    assert truth["expected_rr_bpm"] == truth["truth"]["expected_rr_bpm"]
 
 
 @pytest.mark.parametrize(

@@ -199,6 +199,7 @@ def _render(
         },
         "frames": n,
         "duration_s": n / camera.fps,
+        "expected_rr_bpm": round(breath.expected_rr_bpm, 3),
         "truth": {
             "breathing": breath.spec,
             "expected_rr_bpm": round(breath.expected_rr_bpm, 3),
