@@ -23,7 +23,7 @@ from rrmon.errors import UsageError
 from rrmon.outputs import write_outputs
 from rrmon.timing import StageTimer
 
-console = Console()
+console = Console(soft_wrap=True)
 
 MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
 

@@ -19,7 +19,7 @@ from rrmon.analysis import Request, analyze
 from rrmon.config import Modality
 from rrmon.outputs import write_outputs
 
-console = Console()
+console = Console(soft_wrap=True)
 DEMO_SCENARIO = {
     "camera": "spot-rgb",
     "resolution": (960, 540),
