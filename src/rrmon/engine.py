@@ -169,6 +169,10 @@ class Engine:
         if self._grid is not None:
             with self.timer.stage("signal"):
                 row = sample_frame(frame, self._grid, self.channel)
+                if not np.isfinite(row).all():
+                    self.frames_dropped += 1
+                    self._warn("frames whose chest blocks held only non-finite pixels dropped")
+                    return self._due_windows(t)
                 if self._anchor_pending:
                     # re-anchor: the new blocks continue from the old blocks' last level
                     self._offset = self._last_row - row
@@ -328,7 +332,7 @@ class Engine:
                 reason = self.pose_record.failure.stage
             return self._rejected(k, start, end, reason, 0.0)
         dts = np.diff(tw)
-        fps = 1.0 / float(np.median(dts))
+        fps = round(1.0 / float(np.median(dts)), 4)  # stable across clock rounding
         gaps = max(float(dts.max()), tw[0] - start, end - tw[-1])
         if fps < p.window.min_fps:
             return self._rejected(k, start, end, "low_frame_rate", fps)

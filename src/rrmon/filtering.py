@@ -28,7 +28,8 @@ def resample_uniform(
     (m,) grid times and (m, c) values. Container timestamps, dropped frames and
     variable frame rates all end here, so every later stage sees a uniform rate.
     """
-    n = int(np.floor((t_end - t_start) * fs + 1e-9)) + 1
+    # relative tolerance: timestamps in whole nanoseconds cannot represent 1/15 s exactly
+    n = int(np.floor((t_end - t_start) * fs * (1 + 1e-6))) + 1
     grid = t_start + np.arange(n) / fs
     x = np.asarray(x, dtype=np.float64)
     if x.ndim == 1:

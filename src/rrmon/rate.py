@@ -43,11 +43,15 @@ def fft_rate(x: np.ndarray, fs: float, band_bpm: tuple[float, float], nfft: int)
     nfft = max(nfft, n)
     spec = np.abs(np.fft.rfft(znorm(x) * np.hanning(n), n=nfft)) ** 2
     f = np.fft.rfftfreq(nfft, d=1.0 / fs)
-    m = np.flatnonzero((f >= band_bpm[0] / 60.0) & (f <= band_bpm[1] / 60.0))
-    if m.size == 0:
+    lo, hi = band_bpm[0] / 60.0, band_bpm[1] / 60.0
+    # one raw bin beyond each edge, so a rate near 8 BPM is still seen as a peak
+    near = np.flatnonzero((f >= lo - fs / n) & (f <= hi + fs / n))
+    peaks, _ = signal.find_peaks(spec[near])
+    peaks = peaks[(f[near][peaks] >= lo) & (f[near][peaks] <= hi)]
+    if peaks.size == 0:
         return None
-    i = int(np.argmax(spec[m]))
-    f_peak = f[m[i]] + _parabolic(spec[m], i) * (f[1] - f[0])
+    i = int(peaks[np.argmax(spec[near][peaks])])
+    f_peak = f[near[i]] + _parabolic(spec[near], i) * (f[1] - f[0])
     return float(60.0 * f_peak)
 
 
@@ -90,7 +94,7 @@ def subharmonic_correction(
     p_dom = spec.power_near(f_hz, resolution_hz / 2)
     for k, label in ((2, "f/2"), (3, "f/3")):
         sub = f_hz / k
-        if sub < spec.f[0]:
+        if sub < spec.band_hz[0]:
             continue
         p_sub = spec.power_near(sub, resolution_hz / 2)
         if p_dom > 0 and p_sub > ratio * p_dom and spec.has_peak_near(sub, resolution_hz / 2):
@@ -164,11 +168,11 @@ def cross_window_check(
     if not previous_bpm or spec.power.size == 0:
         return rr_bpm, ""
     ref = float(np.median(previous_bpm))
-    p_peak = float(spec.power.max())
+    p_peak = float(spec.band_power.max())
     for k, label in ((2, "cross_window_2x"), (3, "cross_window_3x")):
         if abs(rr_bpm / (k * ref) - 1.0) <= tolerance:
             sub = rr_bpm / k
-            if sub / 60.0 >= spec.f[0] and spec.power_near(sub / 60.0, resolution_hz / 2) >= (
+            if sub / 60.0 >= spec.band_hz[0] and spec.power_near(sub / 60.0, resolution_hz / 2) >= (
                 support * p_peak
             ):
                 return sub, label

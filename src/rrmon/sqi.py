@@ -31,22 +31,49 @@ MIN_SAMPLES = 16  # fewer samples in a window cannot hold a respiratory cycle
 
 @dataclass(frozen=True, slots=True)
 class Spectrum:
-    """An in-band power spectrum: frequencies (Hz) and power, both shape (K,)."""
+    """A power spectrum around the respiratory band: frequencies (Hz) and power, (K,).
+
+    It extends one raw bin (1/window) beyond each band edge so that a peak near 8 BPM
+    can be seen as a peak; flatness and the median of P use the in-band bins only.
+    """
 
     f: np.ndarray
     power: np.ndarray
+    band_hz: tuple[float, float]
+
+    @property
+    def inband(self) -> np.ndarray:
+        """Mask of the bins inside the band."""
+        return (self.f >= self.band_hz[0]) & (self.f <= self.band_hz[1])
+
+    @property
+    def band_power(self) -> np.ndarray:
+        """The in-band bins' power (paper Eq. (2)'s S(k))."""
+        return self.power[self.inband]
+
+    def dominant_index(self) -> int | None:
+        """Index of the highest local maximum inside the band, or None when there is none.
+
+        A maximum on the band's edge is the skirt of power outside the band (drift below
+        8 BPM, motion above 35 BPM), not a respiratory peak, so it does not count.
+        """
+        peaks, _ = signal.find_peaks(self.power)
+        peaks = peaks[self.inband[peaks]]
+        return int(peaks[np.argmax(self.power[peaks])]) if peaks.size else None
 
     def peak(self) -> tuple[float, float]:
-        """(frequency, power) of the in-band maximum, refined by parabolic interpolation."""
-        i = int(np.argmax(self.power))
+        """(frequency, power) of the dominant peak, refined by parabolic interpolation.
+
+        (0, 0) when the spectrum has no peak inside the band.
+        """
+        i = self.dominant_index()
+        if i is None:
+            return 0.0, 0.0
         f, p = self.f, self.power
-        if 0 < i < len(p) - 1:
-            a, b, c = p[i - 1], p[i], p[i + 1]
-            denom = a - 2 * b + c
-            if denom < 0:
-                delta = 0.5 * (a - c) / denom
-                return float(f[i] + delta * (f[1] - f[0])), float(b - 0.25 * (a - c) * delta)
-        return float(f[i]), float(p[i])
+        a, b, c = p[i - 1], p[i], p[i + 1]
+        denom = a - 2 * b + c
+        delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
+        return float(f[i] + delta * (f[1] - f[0])), float(b - 0.25 * (a - c) * delta)
 
     def has_peak_near(self, freq: float, half_width: float) -> bool:
         """Whether a local maximum of the spectrum lies within ``freq ± half_width``."""
@@ -55,7 +82,7 @@ class Spectrum:
 
     def power_near(self, freq: float, half_width: float) -> float:
         """Largest power within ``freq ± half_width``; 0 outside the band."""
-        m = np.abs(self.f - freq) <= half_width
+        m = (np.abs(self.f - freq) <= half_width) & self.inband
         return float(self.power[m].max()) if m.any() else 0.0
 
 
@@ -83,7 +110,7 @@ def znorm(x: np.ndarray) -> np.ndarray:
 def band_spectrum(
     x: np.ndarray, fs: float, band_bpm: tuple[float, float], segment_s: float, nfft: int
 ) -> Spectrum:
-    """Mean Welch PSD of the z-normalised columns of ``x`` over the band's bins.
+    """Mean Welch PSD of the z-normalised columns of ``x`` around the band.
 
     ``x`` is (n,) or (n, c). Hann segments of ``segment_s`` (at most the window), 50 %
     overlap, zero-padded to ``nfft`` so the peak is not quantised to 1/window Hz.
@@ -95,8 +122,9 @@ def band_spectrum(
         z, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, nfft=max(nfft, nper), axis=0
     )
     lo, hi = band_bpm[0] / 60.0, min(band_bpm[1] / 60.0, fs / 2)
-    m = (f >= lo) & (f <= hi)
-    return Spectrum(f=f[m], power=s[m].mean(axis=1))
+    margin = fs / nper
+    m = (f >= lo - margin) & (f <= hi + margin)
+    return Spectrum(f=f[m], power=s[m].mean(axis=1), band_hz=(lo, hi))
 
 
 def spectral_flatness(power: np.ndarray) -> float:
@@ -107,15 +135,17 @@ def spectral_flatness(power: np.ndarray) -> float:
     return float(np.clip(stats.gmean(p) / p.mean(), 0.0, 1.0))
 
 
-def peak_prominence(power: np.ndarray) -> float:
-    """P = S_peak / median(S) over the in-band bins (paper §III-D)."""
-    p = np.asarray(power, dtype=np.float64)
-    if p.size == 0:
+def peak_prominence(spec: Spectrum) -> float:
+    """P = S_peak / median(S) over the in-band bins (paper §III-D).
+
+    S_peak is the dominant spectral *peak* (``Spectrum.peak``); without one, P = 1.
+    """
+    p = spec.band_power
+    _, s_peak = spec.peak()
+    med = float(np.median(p)) if p.size else 0.0
+    if s_peak <= 0 or med <= 1e-18:
         return 1.0
-    med = float(np.median(p))
-    if med <= 1e-18:
-        return 1.0 if p.max() <= 1e-18 else 100.0
-    return float(min(p.max() / med, 1e6))
+    return float(min(max(s_peak / med, 1.0), 1e6))
 
 
 def autocorrelation(x: np.ndarray) -> np.ndarray:
@@ -179,13 +209,13 @@ def assess_window(
     if filtered.ndim == 1:
         filtered = filtered[:, None]
     if filtered.shape[0] < MIN_SAMPLES:
-        empty = Spectrum(np.zeros(0), np.zeros(0))
+        empty = Spectrum(np.zeros(0), np.zeros(0), (band_bpm[0] / 60.0, band_bpm[1] / 60.0))
         return SqiResult(0.0, 1.0, 1.0, 0.0, 0.0, 0.0, False, "too_few_samples"), empty
     used = filtered[:, :1] if spectrum == "top1" else filtered
     spec = band_spectrum(used, fs, band_bpm, segment_s, nfft)
-    sf = spectral_flatness(spec.power)
-    p = peak_prominence(spec.power)
-    peak_hz = spec.peak()[0] if spec.power.size else 0.0
+    sf = spectral_flatness(spec.band_power)
+    p = peak_prominence(spec)
+    peak_hz = spec.peak()[0]
     r_ac = autocorr_confidence(autocorrelation(used), fs, peak_hz)
     cov = coverage(filtered)
     w_f, w_p, w_a = weights
