@@ -15,6 +15,7 @@ intensity for thermal, low-light and NIR (paper §III-C).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal, Protocol
 
 import numpy as np
@@ -94,23 +95,93 @@ class ArrayFrame:
         return float(img.mean())
 
 
-def _plane_means(plane: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+def _plane_means(
+    plane: np.ndarray, rows: np.ndarray, cols: np.ndarray, chroma: bool = False
+) -> np.ndarray:
     """Block means of a uint8 plane view: one flat ``take`` through its row stride.
 
     ``np.take`` on flat indices is several times faster than 2-D fancy indexing, and the
     strided flat view reads the decoder's buffer in place, without copying the frame.
+    With ``chroma`` the blocks are read at half resolution (``rows // 2``, ``cols // 2``).
+    The indices come from ``_gather_plan``, made once per block grid and plane stride.
     """
     h, w = plane.shape
     stride = plane.strides[0]
     flat = np.lib.stride_tricks.as_strided(plane, shape=((h - 1) * stride + w,), strides=(1,))
-    px = np.take(flat, rows * stride + cols)
-    n = px.shape[0]
-    return px.reshape(n, -1).sum(axis=1, dtype=np.uint32) / float(px[0].size)
+    plan = _gather_plan(rows, cols, stride, chroma)
+    px = np.take(flat, plan.index)
+    if plan.weight is None:
+        total = px.reshape(px.shape[0], -1).sum(axis=1, dtype=np.uint32)
+    else:
+        total = np.einsum("nij,nij->n", px, plan.weight, dtype=np.uint32)
+    return total / plan.count
+
+
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    """Flat gather indices of one block grid in one plane layout (see ``_gather_plan``)."""
+
+    rows: np.ndarray  # the grid's arrays, held so that their ids stay theirs
+    cols: np.ndarray
+    index: np.ndarray  # (n, i, j) flat indices into the plane
+    weight: np.ndarray | None  # (n, i, j) uint32 multiplicity of each index, or None
+    count: float  # pixels per block
+
+
+_PLANS: dict[tuple[int, int, int, bool], _Plan] = {}
+
+
+def _gather_plan(rows: np.ndarray, cols: np.ndarray, stride: int, chroma: bool) -> _Plan:
+    """The flat indices of the blocks, cached per grid: a frame then costs one ``take``.
+
+    A 4:2:0 chroma block reads each sample it was coded with 1, 2 or 4 times; gathering
+    the distinct samples once with integer multiplicities gives the same integer sum
+    as gathering all ``rows // 2, cols // 2`` (about a third of the samples).
+    """
+    key = (id(rows), id(cols), stride, chroma)
+    plan = _PLANS.get(key)
+    if plan is not None and plan.rows is rows and plan.cols is cols:
+        return plan
+    count = float(rows.shape[1] * cols.shape[2])
+    weight = None
+    r, c = (rows // 2, cols // 2) if chroma else (rows, cols)
+    if chroma:
+        rr, wr = _distinct(r[:, :, 0])
+        cc, wc = _distinct(c[:, 0, :])
+        if rr.shape[1] * cc.shape[1] < r.shape[1] * c.shape[2]:
+            r, c = rr[:, :, None], cc[:, None, :]
+            weight = (wr[:, :, None] * wc[:, None, :]).astype(np.uint32)
+    plan = _Plan(rows, cols, (r * stride + c).astype(np.intp), weight, count)
+    if len(_PLANS) >= 16:
+        _PLANS.clear()
+    _PLANS[key] = plan
+    return plan
+
+
+def _distinct(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, b) indices → (n, m) each row's values from its min to max, and their counts."""
+    lo, hi = idx.min(axis=1), idx.max(axis=1)
+    values = lo[:, None] + np.arange(int((hi - lo).max()) + 1)[None, :]
+    counts = (idx[:, :, None] == values[:, None, :]).sum(axis=1)
+    # values past a row's max have count 0; keep them inside the plane
+    return np.minimum(values, hi[:, None]), counts
 
 
 # BT.601 chroma weights of G = luma - b·(Cb-128) - c·(Cr-128), limited and full range.
 _G_LIMITED = (0.391762, 0.812968)
 _G_FULL = (0.344136, 0.714136)
+
+
+@lru_cache(maxsize=1)
+def _limited_to_full() -> tuple[np.ndarray, np.ndarray]:
+    """Limited-range (16–235 luma, 16–240 chroma) → full-range tables, uint8 → uint8.
+
+    The same float32 arithmetic as a per-pixel conversion, done once per code value.
+    """
+    v = np.arange(256, dtype=np.float32)
+    luma = np.clip((v - 16.0) * (255.0 / 219.0), 0, 255).astype(np.uint8)
+    chroma = np.clip((v - 128.0) * (255.0 / 224.0) + 128.0, 0, 255).astype(np.uint8)
+    return luma, chroma
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,24 +209,22 @@ class YuvFrame:
         # G is linear in Y, Cb, Cr, so the block mean of G follows from the planes' means;
         # chroma is subsampled 2×2 and each pixel takes the sample it was coded with
         b, c = _G_FULL if self.full_range else _G_LIMITED
-        r2, c2 = rows // 2, cols // 2
-        cb = _plane_means(self.u, r2, c2) - 128.0
-        cr = _plane_means(self.v, r2, c2) - 128.0
+        cb = _plane_means(self.u, rows, cols, chroma=True) - 128.0
+        cr = _plane_means(self.v, rows, cols, chroma=True) - 128.0
         return luma - b * cb - c * cr
 
     def rgb(self) -> np.ndarray:
         import cv2
 
         h, w = self.shape
-        u = cv2.resize(self.u, (w, h), interpolation=cv2.INTER_NEAREST)
-        v = cv2.resize(self.v, (w, h), interpolation=cv2.INTER_NEAREST)
-        ycrcb = np.dstack([self.y, v, u])
+        y, u, v = self.y, self.u, self.v
         if not self.full_range:
-            ycrcb = ycrcb.astype(np.float32)
-            ycrcb[..., 0] = (ycrcb[..., 0] - 16.0) * (255.0 / 219.0)
-            ycrcb[..., 1:] = (ycrcb[..., 1:] - 128.0) * (255.0 / 224.0) + 128.0
-            ycrcb = np.clip(ycrcb, 0, 255).astype(np.uint8)
-        return cv2.cvtColor(ycrcb, cv2.COLOR_YCrCb2RGB)
+            # range expansion per value through tables, on the planes before upsampling
+            luma, chroma = _limited_to_full()
+            y, u, v = cv2.LUT(y, luma), cv2.LUT(u, chroma), cv2.LUT(v, chroma)
+        u = cv2.resize(u, (w, h), interpolation=cv2.INTER_NEAREST)
+        v = cv2.resize(v, (w, h), interpolation=cv2.INTER_NEAREST)
+        return cv2.cvtColor(np.dstack([y, v, u]), cv2.COLOR_YCrCb2RGB)
 
     def brightness(self) -> float:
         gain, offset = self._luma_scale()
