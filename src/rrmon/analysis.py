@@ -8,24 +8,29 @@ paper §III-A, read from the RGB camera's initial detection frame.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rrmon.config import Modality, Profile, load_profile
 from rrmon.engine import Engine, WindowResult, run
 from rrmon.errors import UsageError
 from rrmon.modality import ModalityChoice, select_modality
-from rrmon.pose import PoseEstimator, UltralyticsPose
+from rrmon.pose import Person, PoseEstimator, UltralyticsPose, resolve_weights
 from rrmon.report import build_report
 from rrmon.roi import parse_fixed_roi
 from rrmon.sources import open_source
+from rrmon.sources.file import prefetch
 from rrmon.timing import StageTimer
 
 AUTO = "auto"
 _PROBE_ORDER = (Modality.RGB, Modality.LOWLIGHT, Modality.NIR, Modality.THERMAL)
+_LOADING = threading.Lock()
 
 
 @dataclass
@@ -102,10 +107,52 @@ def choose_input(req: Request, profile: Profile) -> tuple[Modality, str]:
     return choice.modality, choice.reason + via
 
 
+class WarmingPose:
+    """The profile's pose estimator, loaded and warmed up on a background thread.
+
+    Importing torch and ultralytics, loading the weights and the first inference take
+    seconds on a CPU; started when ``analyze`` starts, they overlap with opening the
+    input and decoding the discarded frames. ``detect`` waits for them to finish.
+    """
+
+    def __init__(self, profile: Profile) -> None:
+        self.name = Path(resolve_weights(profile.pose.model)).name  # errors a user can fix
+        self._pose: UltralyticsPose | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(
+            target=self._load, args=(profile,), name="rrmon-pose-warm-up", daemon=True
+        )
+        self._thread.start()
+
+    def _load(self, profile: Profile) -> None:
+        try:
+            with _LOADING:  # one load at a time; a second waits and takes the cached one
+                pose = pose_for(profile)
+                pose.warm_up()
+            self._pose = pose
+        except BaseException as exc:  # re-raised in the caller's thread
+            self._error = exc
+
+    def ready(self) -> UltralyticsPose:
+        """The loaded estimator; raises what loading raised."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._pose is not None
+        return self._pose
+
+    def detect(self, rgb: np.ndarray) -> list[Person]:
+        return self.ready().detect(rgb)
+
+
 def build_engine(
-    profile: Profile, modality: Modality, roi: str | None, timer: StageTimer | None = None
+    profile: Profile,
+    modality: Modality,
+    roi: str | None,
+    timer: StageTimer | None = None,
+    pose: PoseEstimator | None = None,
 ) -> Engine:
-    """An engine for one camera: pose from the profile, or a fixed ``--roi``."""
+    """An engine for one camera: ``pose`` or the profile's, or a fixed ``--roi``."""
     if roi:
         try:
             parse_fixed_roi(roi, (1000, 1000))  # syntax check before any decoding
@@ -113,7 +160,7 @@ def build_engine(
             raise UsageError(str(exc)) from None
         fixed = lambda shape: parse_fixed_roi(roi, shape)  # noqa: E731
         return Engine(profile, modality, fixed_roi=fixed, timer=timer)
-    return Engine(profile, modality, pose=pose_for(profile), timer=timer)
+    return Engine(profile, modality, pose=pose or pose_for(profile), timer=timer)
 
 
 def analyze(
@@ -128,12 +175,15 @@ def analyze(
     ``on_start`` receives the opened source (for a progress bar's total).
     """
     profile = load_request_profile(req)
+    warming = WarmingPose(profile) if not req.roi else None
     modality, reason = choose_input(req, profile)
     source = open_source(req.inputs[modality], **req.source_options)
-    engine = build_engine(profile, modality, req.roi, timer)
+    engine = build_engine(profile, modality, req.roi, timer, pose=warming)
     if on_start:
         on_start(source)
-    run(source, engine, on_window=on_window, on_frame=on_frame)
+    run(prefetch(source), engine, on_window=on_window, on_frame=on_frame)
+    if warming is not None:
+        warming.ready()  # a model that failed to load is an error even if never asked
     if engine.brightness is not None and "B=" not in reason:
         reason += f"; B={engine.brightness:.1f}"
     report = build_report(

@@ -8,7 +8,9 @@ dropped frames keep their true timing. 4:2:0 YUV frames are passed on as planes
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+import queue
+import threading
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import av
@@ -120,3 +122,54 @@ class FileSource:
 def _short(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     return text.splitlines()[0][:200]
+
+
+PREFETCH_FRAMES = 16  # decoded frames held ahead of the consumer (50 MB of 1080p 4:2:0)
+_END = object()
+
+
+def prefetch(frames: Iterable[Frame], depth: int = PREFETCH_FRAMES) -> Iterator[Frame]:
+    """Iterate ``frames`` on a worker thread, up to ``depth`` frames ahead of the caller.
+
+    The decoder keeps working (it releases the GIL) while the caller runs pose
+    detection or a window's analysis, instead of stalling once its own threads have
+    finished their frames. Order and content are those of ``frames``; an exception of
+    the iteration is raised here; closing this iterator stops the worker.
+    """
+    q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def put(item: object) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        it = iter(frames)
+        try:
+            for frame in it:
+                if not put(frame):
+                    break
+            else:
+                put(_END)
+        except BaseException as exc:  # handed to the consumer
+            put(exc)
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=work, name="rrmon-decode", daemon=True)
+    worker.start()
+    try:
+        while (item := q.get()) is not _END:
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join()
