@@ -10,8 +10,9 @@ in the same run and on the same chest ROI:
 * baseline 1: mean of the whole ROI, band-pass, FFT peak (no SQI);
 * baseline 2: dense optical flow (OpenCV Farnebäck), mean vertical motion in the ROI,
   band-pass, spectral peak;
-* ablation: rrmon with the paper's SQI as written (single strongest signal, no coverage
-  gate), to show what the departures documented in the README change.
+* ablations: rrmon with the paper's SQI as written (single strongest signal, no coverage
+  gate), and rrmon with the background common mode removed (``background_components:
+  1``, off by default), to show what each departure documented in the README changes.
 
 Writes a Markdown report with the commit and machine. Numbers are measured, never
 edited by hand; rrmon is also judged on recordings this generator never made.
@@ -40,6 +41,7 @@ from rrmon.rate import fft_rate
 ROOT = Path(__file__).resolve().parent
 CACHE = ROOT / ".cache" / "accuracy"
 PAPER_ONLY = {"sqi": {"spectrum": "top1", "min_coverage": 0.0}}
+BACKGROUND = {"signal": {"background_components": 1}}
 ENV = {
     "rgb": "indoor-lit",
     "nir": "indoor-dark",
@@ -177,6 +179,7 @@ def run(quick: bool) -> list[dict]:
         )
         report, _ = analyze(req)
         paper, _ = analyze(Request(**{**req.__dict__, "overrides": PAPER_ONLY}))
+        bg, _ = analyze(Request(**{**req.__dict__, "overrides": BACKGROUND}))
         base = (
             baselines(path, report["roi"]["box"], report["windows"][0]["start_s"])
             if report["roi"]["box"] and report["windows"]
@@ -187,6 +190,10 @@ def run(quick: bool) -> list[dict]:
             phase, true_rate = window_truth(w, truth)
             windows.append({**w, "phase": phase, "true_bpm": true_rate})
         paper_acc = [(window_truth(w, truth)[0], w["accepted"]) for w in paper["windows"]]
+        bg_windows = []
+        for w in bg["windows"]:
+            phase, true_rate = window_truth(w, truth)
+            bg_windows.append({**w, "phase": phase, "true_bpm": true_rate})
         rows.append(
             {
                 **cell,
@@ -195,9 +202,11 @@ def run(quick: bool) -> list[dict]:
                 "status": report["status"],
                 "rr": report["rr_bpm"],
                 "paper_rr": paper["rr_bpm"],
+                "background_rr": bg["rr_bpm"],
                 "valid": report["valid_window_fraction"],
                 "windows": windows,
                 "paper_windows": paper_acc,
+                "background_windows": bg_windows,
                 **base,
             }
         )
@@ -276,6 +285,12 @@ def summarize(rows: list[dict]) -> str:
         for w in wins
         if w["accepted"] and w["true_bpm"] is not None and w["phase"] in ("normal", "deep")
     ]
+    bg_acc = [
+        w
+        for r in rows
+        for w in r.get("background_windows", [])
+        if w["accepted"] and w["true_bpm"] is not None and w["phase"] in ("normal", "deep")
+    ]
     hold = [w for w in wins if w["phase"] == "hold"]
     normal = [w for w in wins if w["phase"] == "normal"]
     p_hold = [a for r in rows for ph, a in r["paper_windows"] if ph == "hold"]
@@ -286,7 +301,9 @@ def summarize(rows: list[dict]) -> str:
         "",
         f"- per-window MAE over accepted normal/deep windows: "
         f"{_fmt(np.mean([abs(w['rr_bpm'] - w['true_bpm']) for w in acc]) if acc else None)} BPM "
-        f"({len(acc)} windows)",
+        f"({len(acc)} windows); with the background common mode removed: "
+        f"{_fmt(np.mean([abs(w['rr_bpm'] - w['true_bpm']) for w in bg_acc]) if bg_acc else None)}"
+        f" BPM ({len(bg_acc)} windows)",
         f"- breath-hold windows (more than half inside the hold) rejected: "
         f"{_fmt(100 * np.mean([not w['accepted'] for w in hold]) if hold else None, 1)} % "
         f"({len(hold)}); with the paper's SQI as written: "

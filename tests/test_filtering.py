@@ -33,3 +33,20 @@ def test_top_k_orders_by_energy():
     x = np.stack([np.full(10, a) for a in (1.0, 3.0, 2.0)], axis=1)
     assert list(top_k_by_energy(x, 2)) == [1, 2]
     assert list(top_k_by_energy(x, 10)) == [1, 2, 0]
+
+
+def test_remove_common_takes_out_shake_and_keeps_breathing():
+    from rrmon.filtering import remove_common
+
+    rng = np.random.default_rng(4)
+    fs, n = 15.0, 225
+    t = np.arange(n) / fs
+    breathing = np.sin(2 * np.pi * 0.25 * t)
+    shake = np.sin(2 * np.pi * 0.2 * t + 1.0) + 0.5 * np.sin(2 * np.pi * 0.45 * t)
+    chest = breathing[:, None] * rng.uniform(0.5, 1, 8) + shake[:, None] * rng.normal(0, 1, 8)
+    background = shake[:, None] * rng.normal(0, 1, 20) + 0.1 * rng.standard_normal((n, 20))
+    cleaned = remove_common(chest, background, 1)
+    for col in cleaned.T:
+        assert abs(np.corrcoef(col, shake)[0, 1]) < 0.15
+        assert np.corrcoef(col, breathing)[0, 1] > 0.9
+    assert remove_common(chest, background, 0) is chest

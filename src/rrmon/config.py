@@ -13,10 +13,11 @@ from __future__ import annotations
 from enum import StrEnum
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic.fields import FieldInfo
 
 from rrmon.errors import ConfigError
 
@@ -77,6 +78,15 @@ class SignalConfig(_Strict):
     band_bpm: tuple[float, float] = (8.0, 35.0)
     filter_order: int = Field(default=5, ge=1, le=10)
     top_k: int = Field(default=10, ge=1, le=1024)
+    background_components: int = Field(
+        default=0,
+        ge=0,
+        le=8,
+        description="common modes of background blocks removed from the chest; 0 = paper",
+    )
+    background_margin: float = Field(
+        default=0.15, ge=0.0, le=2.0, description="person box growth before background"
+    )
 
     @model_validator(mode="after")
     def _band(self) -> SignalConfig:
@@ -203,13 +213,44 @@ def _read_yaml(text: str, origin: str) -> dict[str, Any]:
     return data
 
 
+def _locate(loc: tuple[int | str, ...]) -> tuple[type[BaseModel] | None, FieldInfo | None]:
+    """The model holding the last part of a validation error's ``loc``, and its field."""
+    ann: Any = Profile
+    parent: type[BaseModel] | None = None
+    info: FieldInfo | None = None
+    for part in loc:
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            parent, info = ann, ann.model_fields.get(str(part))
+            ann = info.annotation if info else None
+        elif get_origin(ann) is dict:  # thresholds: the key is a modality
+            parent, info, ann = None, None, get_args(ann)[1]
+        else:
+            return None, None
+    return parent, info
+
+
+_BOUNDS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+
+
 def _describe(exc: ValidationError, origin: str) -> str:
     lines = []
     for err in exc.errors():
         field = ".".join(str(p) for p in err["loc"]) or "(top level)"
         msg = err["msg"]
+        parent, info = _locate(err["loc"])
         if err["type"] == "extra_forbidden":
             msg = "unknown setting"
+            if parent is not None:
+                msg += f"; allowed: {', '.join(parent.model_fields)}"
+        elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+            bounds = [
+                f"{sym} {getattr(m, attr):g}"
+                for m in (info.metadata if info else [])
+                for attr, sym in _BOUNDS
+                if getattr(m, attr, None) is not None
+            ]
+            if bounds:
+                msg += f" (allowed: {' and '.join(bounds)})"
         lines.append(f"{field}: {msg}")
     return f"{origin}: " + "; ".join(lines)
 

@@ -29,8 +29,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rrmon.config import Modality, Profile
-from rrmon.extract import BlockGrid, block_grid, channel_for, sample_frame
-from rrmon.filtering import bandpass, resample_uniform, top_k_by_energy
+from rrmon.extract import (
+    MIN_BACKGROUND_BLOCKS,
+    BlockGrid,
+    background_grid,
+    block_grid,
+    channel_for,
+    outside,
+    sample_frame,
+)
+from rrmon.filtering import bandpass, remove_common, resample_uniform, top_k_by_energy
 from rrmon.frames import Box, Frame
 from rrmon.pose import KEYPOINTS, Person, PoseEstimator, choose_subject
 from rrmon.rate import cross_window_check, window_rate
@@ -100,6 +108,7 @@ class PoseRecord:
     failure: RoiFailure | None = None
     frame_rgb: np.ndarray | None = field(default=None, repr=False)
     person: Person | None = field(default=None, repr=False)
+    people: list[Person] = field(default_factory=list, repr=False)  # all in frame_rgb
 
 
 class Engine:
@@ -136,6 +145,8 @@ class Engine:
         self.roi: Box | None = None
         self.roi_changes: list[float] = []
         self._grid: BlockGrid | None = None
+        self._background: BlockGrid | None = None  # fixed from the first ROI on
+        self._background_ok: np.ndarray | None = None  # its blocks clear of the subject
         self._offset: np.ndarray | None = None
         self._last_row: np.ndarray | None = None
         self._anchor_pending = False
@@ -169,6 +180,8 @@ class Engine:
         if self._grid is not None:
             with self.timer.stage("signal"):
                 row = sample_frame(frame, self._grid, self.channel)
+                if self._background is not None:
+                    row = np.concatenate([row, sample_frame(frame, self._background, self.channel)])
                 if not np.isfinite(row).all():
                     self.frames_dropped += 1
                     self._warn("frames whose chest blocks held only non-finite pixels dropped")
@@ -230,7 +243,7 @@ class Engine:
         if self._fixed_roi is not None:
             box = self._fixed_roi(frame.shape) if callable(self._fixed_roi) else self._fixed_roi
             self._next_detect = math.inf
-            self._set_roi(box, t)
+            self._set_roi(box, t, person_box=box)
             if self.pose_record.frame_rgb is None:
                 self.pose_record.frame_rgb = frame.rgb()
                 self.pose_record.roi_method = "fixed (--roi)"
@@ -257,12 +270,15 @@ class Engine:
             if self.roi is None:
                 rec.failure = roi
                 rec.person, rec.frame_rgb, rec.subject = person, rgb, how
+                rec.people = people
             return
         if self._absent and self._absent[-1][1] == math.inf:
             self._absent[-1][1] = t
         if self.roi is None or box_iou(self.roi, roi.box) < cfg.roi_move_iou:
             self._record_pose(rec, person, roi, rgb, how)
-            self._set_roi(roi.box, t)
+            rec.people = people  # every face in the saved frame gets blurred
+            box = tuple(int(round(v)) for v in person.box)
+            self._set_roi(roi.box, t, person_box=box)
 
     def _record_pose(
         self, rec: PoseRecord, person: Person, roi: ChestRoi, rgb: np.ndarray, how: str
@@ -277,7 +293,7 @@ class Engine:
             k: round(float(person.keypoints[i, 2]), 3) for k, i in KEYPOINTS.items()
         }
 
-    def _set_roi(self, box: Box, t: float) -> None:
+    def _set_roi(self, box: Box, t: float, person_box: Box) -> None:
         assert self.shape is not None
         s = self.profile.signal
         if self.roi is not None:
@@ -285,6 +301,14 @@ class Engine:
         self.roi = box
         self._grid = block_grid(box, self.shape, s.grid_size, s.block_px)
         self._anchor_pending = self._last_row is not None
+        if s.background_components > 0:
+            if self._background is None and self._last_row is None:
+                margin = s.background_margin
+                self._background = background_grid(
+                    person_box, self.shape, s.grid_size, s.block_px, margin
+                )
+            if self._background is not None:
+                self._background_ok = outside(self._background, person_box, s.background_margin)
 
     # ------------------------------------------------------------------ windows
     def _window_bounds(self, k: int) -> tuple[float, float]:
@@ -348,6 +372,7 @@ class Engine:
         filt = bandpass(xu, fps, band, p.signal.filter_order)
         n_win = int(round(p.window.window_s * fps)) + 1
         filt, grid_t = filt[-n_win:], grid_t[-n_win:]
+        filt = self._chest_signals(filt)
         top = top_k_by_energy(filt, p.signal.top_k)
         strong = filt[:, top]
         sq, spec = assess_window(
@@ -405,6 +430,15 @@ class Engine:
             trace_t=trace_t,
             trace_y=trace_y,
         )
+
+    def _chest_signals(self, filt: np.ndarray) -> np.ndarray:
+        """The chest columns, cleaned of the background's common modes when there are any."""
+        n = self.profile.signal.grid_size**2
+        chest = filt[:, :n]
+        ok = self._background_ok
+        if ok is None or ok.sum() < MIN_BACKGROUND_BLOCKS:
+            return chest
+        return remove_common(chest, filt[:, n:][:, ok], self.profile.signal.background_components)
 
     def _trace(
         self, grid_t: np.ndarray, y: np.ndarray, fs: float, first: bool

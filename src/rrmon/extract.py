@@ -59,6 +59,41 @@ def block_grid(roi: Box, shape: tuple[int, int], grid_size: int, block_px: int) 
     return BlockGrid(rows=rows, cols=cols, centres=centres)
 
 
+MIN_BACKGROUND_BLOCKS = 8  # fewer cannot tell a common mode from one block's noise
+
+
+def expand(box: Box, margin: float) -> tuple[float, float, float, float]:
+    """``box`` grown by ``margin`` of its width and height on every side."""
+    x0, y0, x1, y1 = box
+    mw, mh = margin * (x1 - x0), margin * (y1 - y0)
+    return x0 - mw, y0 - mh, x1 + mw, y1 + mh
+
+
+def outside(grid: BlockGrid, box: Box, margin: float) -> np.ndarray:
+    """Mask of the blocks of ``grid`` that lie wholly outside ``box`` grown by ``margin``."""
+    x0, y0, x1, y1 = expand(box, margin)
+    bx0, by0 = grid.cols[:, 0, 0], grid.rows[:, 0, 0]
+    bx1, by1 = grid.cols[:, 0, -1] + 1, grid.rows[:, -1, 0] + 1
+    return (bx1 <= x0) | (bx0 >= x1) | (by1 <= y0) | (by0 >= y1)
+
+
+def background_grid(
+    person: Box, shape: tuple[int, int], grid_size: int, block_px: int, margin: float
+) -> BlockGrid | None:
+    """Blocks of a whole-frame grid that lie away from the person (beyond the paper).
+
+    They see what the camera sees everywhere — platform shake, a global change of light —
+    and nothing of the breathing, so the chest signals can be cleaned of their common
+    mode (``rrmon.filtering.remove_common``). None when too few blocks remain.
+    """
+    h, w = shape
+    grid = block_grid((0, 0, w, h), shape, grid_size, block_px)
+    keep = outside(grid, person, margin)
+    if keep.sum() < MIN_BACKGROUND_BLOCKS:
+        return None
+    return BlockGrid(rows=grid.rows[keep], cols=grid.cols[keep], centres=grid.centres[keep])
+
+
 def sample_frame(frame: Frame, grid: BlockGrid, channel: Channel) -> np.ndarray:
     """One sample row of the block signals: each block's mean, one vectorised gather."""
     return frame.block_means(channel, grid.rows, grid.cols)

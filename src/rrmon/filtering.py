@@ -80,3 +80,24 @@ def top_k_by_energy(x: np.ndarray, k: int) -> np.ndarray:
     k = min(k, e.size)
     order = np.argsort(-e, kind="stable")
     return order[:k]
+
+
+def remove_common(x: np.ndarray, reference: np.ndarray, k: int) -> np.ndarray:
+    """Project the ``k`` strongest common modes of ``reference`` out of ``x`` (beyond the paper).
+
+    ``x`` (n, c) are band-passed chest signals, ``reference`` (n, m) band-passed background
+    signals. A small camera shift d(t) changes every textured block by −∇I·d(t), so shake
+    (and a global change of light) is a common mode of the background blocks; breathing,
+    which moves the chest only, is not. The modes are the leading left singular vectors
+    of the z-normalised reference; each chest signal loses its least-squares fit on them.
+    """
+    if k <= 0 or reference.shape[1] == 0:
+        return x
+    sd = reference.std(axis=0)
+    ok = sd > 1e-12
+    if not ok.any():
+        return x
+    z = (reference[:, ok] - reference[:, ok].mean(axis=0)) / sd[ok]
+    u, _, _ = np.linalg.svd(z, full_matrices=False)
+    modes = u[:, : min(k, u.shape[1])]
+    return x - modes @ (modes.T @ x)
