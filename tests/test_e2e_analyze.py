@@ -104,3 +104,38 @@ def test_real_webcam_video_if_available():
     assert report["status"] == "ok"
     assert abs(report["rr_bpm"] - 17.0) <= 1.0
     assert "left_hip" not in report["roi"]["keypoints_used"]
+
+
+def test_several_cameras_choose_by_brightness(tmp_path):
+    """A dark scene on SPOT: the RGB camera's B ≤ 60 selects NIR (paper §III-A)."""
+    from rrmon.simulate import Scenario, simulate_multi
+
+    scene = Scenario(
+        environment="indoor-dark",
+        duration_s=20.0,
+        resolution=(320, 180),
+        fps=10.0,
+        seed=4,
+        breathing="steady:15",
+    )
+    paths = simulate_multi(scene, ["rgb", "nir", "thermal"], tmp_path)
+    out = tmp_path / "o"
+    proc = run_cli(
+        "analyze",
+        "--platform",
+        "spot",
+        "--rgb",
+        str(paths[Modality.RGB]),
+        "--nir",
+        str(paths[Modality.NIR]),
+        "--thermal",
+        str(paths[Modality.THERMAL]),
+        "--json",
+        str(out / "r.json"),
+        "-q",
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((out / "r.json").read_text())
+    assert report["modality"] == "nir"
+    assert "B=" in report["modality_reason"] and "(dim): nir" in report["modality_reason"]
+    assert report["input"] == str(paths[Modality.NIR])
