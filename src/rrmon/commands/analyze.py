@@ -66,7 +66,9 @@ def print_summary(report: dict[str, Any], written: list[Path]) -> None:
 
 
 def analyze_command(
-    video: str = typer.Argument(None, help="Video file (or bag/stream SOURCE)."),
+    video: str = typer.Argument(
+        None, help="Video file or SOURCE (bag, stream); 'demo' for the demo recording."
+    ),
     modality: str = typer.Option(AUTO, help=f"One of {', '.join(MODALITY_CHOICES)}."),
     platform: str = typer.Option("generic", help=f"One of {', '.join(PLATFORMS)}."),
     pose_model: str = typer.Option(None, "--pose-model", help="Pose weights: path or name."),
@@ -90,6 +92,10 @@ def analyze_command(
         raise UsageError(f"--modality {modality}: choose one of {', '.join(MODALITY_CHOICES)}")
     cams = {Modality.RGB: rgb, Modality.NIR: nir, Modality.THERMAL: thermal}
     cams[Modality.LOWLIGHT] = lowlight
+    if video == "demo" and not Path(video).exists():
+        from rrmon.commands.demo import demo_video
+
+        video = str(demo_video(Path("demo-output"))[0])
     req = Request(
         inputs=make_inputs(video, modality, cams),
         modality=modality,

@@ -32,24 +32,26 @@ DEMO_SCENARIO = {
 }
 
 
-def demo_command(
-    out: Path = typer.Option(Path("demo-output"), help="Folder for the video and report."),
-) -> None:
-    """Simulate a 70 s video of a person breathing (paper protocol) and analyse it."""
+def demo_video(out: Path) -> tuple[Path, dict]:
+    """The demo recording in ``out`` (simulated once, then reused) and its truth."""
     from rrmon.simulate import Scenario, simulate
 
     video = out / "demo.mp4"
     truth_path = video.with_suffix(".json")
-    if (
-        truth_path.exists()
-        and json.loads(truth_path.read_text()).get("scenario", {}).get("seed")
-        == DEMO_SCENARIO["seed"]
-    ):
-        console.print(f"using the demo video already at {video}")
+    if video.exists() and truth_path.exists():
         truth = json.loads(truth_path.read_text())
-    else:
-        console.print("simulating a 70 s recording (normal / breath-hold / deep breathing)…")
-        truth = simulate(Scenario(**DEMO_SCENARIO), video)
+        if truth.get("scenario", {}).get("seed") == DEMO_SCENARIO["seed"]:
+            console.print(f"using the demo video already at {video}")
+            return video, truth
+    console.print("simulating a 70 s recording (normal / breath-hold / deep breathing)…")
+    return video, simulate(Scenario(**DEMO_SCENARIO), video)
+
+
+def demo_command(
+    out: Path = typer.Option(Path("demo-output"), help="Folder for the video and report."),
+) -> None:
+    """Simulate a 70 s video of a person breathing (paper protocol) and analyse it."""
+    video, truth = demo_video(out)
     report, engine = analyze(Request(inputs={Modality.RGB: str(video)}))
     write_outputs(report, engine, out)
     rr = report["rr_bpm"]
@@ -59,12 +61,10 @@ def demo_command(
     )
     for w in report["windows"]:
         verdict = f"{w['rr_bpm']:5.1f} BPM" if w["accepted"] else f"rejected ({w['reason']})"
-        console.print(
-            f"  window {w['start_s']:5.1f}–{w['end_s']:5.1f} s  SQI {w['sqi']:.2f}  {verdict}"
-        )
-    console.print(
-        f"\nreport: {out / 'report.json'}  figures: {out / 'signals.png'}, {out / 'roi.png'}"
-    )
+        span = f"{w['start_s']:5.1f}–{w['end_s']:5.1f} s"
+        console.print(f"  window {span}  SQI {w['sqi']:.2f}  {verdict}")
+    console.print(f"\nreport: {out / 'report.json'}", highlight=False)
+    console.print(f"figures: {out / 'signals.png'}, {out / 'roi.png'}", highlight=False)
 
 
 def _phase_rates(truth: dict) -> str:
