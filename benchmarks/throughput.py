@@ -1,0 +1,382 @@
+"""Throughput: full analysis against decode-only, real-time factor, pose time, peak RSS.
+
+For every video, in one run and on the same machine state:
+
+* *decode-only*: PyAV with the same threading as ``FileSource`` (``thread_type="AUTO"``),
+  every frame decoded and dropped;
+* *analyze()*: the in-process time of ``rrmon.analysis.analyze`` in a fresh subprocess,
+  pose model warm-up included, Python/torch import excluded;
+* *command*: wall time of the whole ``rrmon analyze VIDEO --json …`` process (Python,
+  torch and ultralytics import, model load, analysis, report);
+* *pose*: the ``pose_s`` of the report's ``timing`` (time the engine waited for pose);
+* *peak RSS*: of the analysis subprocess (``ru_maxrss`` of the child, so per run).
+
+Ratios are taken against the decode-only time measured just before, in the same run:
+the machine is shared and absolute times drift with its load.
+
+    python benchmarks/throughput.py [VIDEO ...] [--out benchmarks/results/throughput.md]
+        [--profile] [--cache benchmarks/.cache]
+
+Without VIDEO the simulator's videos are made once and cached under ``--cache``
+(``benchmarks/.cache/``, git-ignored): SPOT RGB 1920×1080@30, Vision 60 low-light
+960×540@30, FLIR C5 thermal 640×480@10, 70 s each, ``steady:15`` breathing, and a
+10-minute Vision 60 low-light 960×540@30 video (10 min of 1080p takes the simulator
+about 15 min of CPU here; the 960×540 one is compared with its 70 s twin for memory).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import av
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_CACHE = ROOT / "benchmarks" / ".cache"
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "throughput.md"
+WARM_MAX_S = 120.0
+
+
+@dataclass(frozen=True)
+class Video:
+    """A benchmark input: its path and the ``--modality`` to analyse it as."""
+
+    path: Path
+    modality: str
+    label: str
+
+
+# name, modality, camera, duration_s
+DEFAULT_VIDEOS = (
+    ("spot-rgb-1080p30-70s", "rgb", "spot-rgb", 70.0),
+    ("vision60-lowlight-540p30-70s", "lowlight", "vision60-lowlight", 70.0),
+    ("flir-c5-thermal-480p10-70s", "thermal", "flir-c5", 70.0),
+    ("vision60-lowlight-540p30-600s", "lowlight", "vision60-lowlight", 600.0),
+)
+
+
+def default_videos(cache: Path) -> list[Video]:
+    """The simulator videos, rendered into ``cache`` when missing."""
+    from rrmon.config import Modality
+    from rrmon.simulate import Scenario, simulate
+
+    cache.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, modality, camera, duration in DEFAULT_VIDEOS:
+        path = cache / f"{name}.mp4"
+        if not (path.exists() and path.with_suffix(".json").exists()):
+            t0 = time.perf_counter()
+            tmp = path.with_name(path.stem + ".part.mp4")
+            scenario = Scenario(
+                modality=Modality(modality),
+                camera=camera,
+                breathing="steady:15",
+                duration_s=duration,
+            )
+            simulate(scenario, tmp)
+            tmp.with_suffix(".json").replace(path.with_suffix(".json"))
+            tmp.replace(path)
+            print(f"rendered {path.name} in {time.perf_counter() - t0:.0f} s", flush=True)
+        out.append(Video(path, modality, name))
+    return out
+
+
+# The child that times ``analyze()``: imports rrmon.analysis first (not torch: that is
+# imported by the pose stage inside analyze), then one cold call, then one warm call
+# (model cached in the process, as ``rrmon evaluate`` runs many videos).
+CHILD = r"""
+import json, resource, sys, time
+t_imp = time.perf_counter()
+from rrmon.analysis import Request, analyze
+from rrmon.config import Modality
+t_imp = time.perf_counter() - t_imp
+video, modality, warm, prof = sys.argv[1], sys.argv[2], sys.argv[3] == "1", sys.argv[4]
+req = Request(inputs={Modality.RGB if modality == "auto" else Modality(modality): video},
+              modality=modality)
+profiler = None
+if prof:
+    from pyinstrument import Profiler
+    profiler = Profiler(interval=0.001)
+    profiler.start()
+t0 = time.perf_counter()
+report, _ = analyze(req)
+cold = time.perf_counter() - t0
+if profiler is not None:
+    profiler.stop()
+    with open(prof, "w") as fh:
+        fh.write(profiler.output_text(unicode=False, color=False, show_all=False))
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+out = {"import_s": t_imp, "cold_s": cold, "rss_cold": rss, "timing": report["timing"],
+       "windows": report["windows"], "rr_bpm": report["rr_bpm"], "status": report["status"]}
+if warm:
+    if prof:
+        profiler = Profiler(interval=0.001)
+        profiler.start()
+    t0 = time.perf_counter()
+    report2, _ = analyze(req)
+    out["warm_s"] = time.perf_counter() - t0
+    if prof:
+        profiler.stop()
+        with open(prof + ".warm", "w") as fh:
+            fh.write(profiler.output_text(unicode=False, color=False, show_all=False))
+    out["timing_warm"] = report2["timing"]
+    out["same_windows"] = report2["windows"] == report["windows"]
+print("RESULT " + json.dumps(out))
+"""
+
+
+def decode_only(path: Path) -> tuple[float, int, float, float]:
+    """Decode every frame as ``FileSource`` does, frames dropped.
+
+    Returns wall seconds, frames, video seconds and CPU seconds (all threads).
+    """
+    c0 = os.times()
+    t0 = time.perf_counter()
+    n = 0
+    last = 0.0
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        for frame in container.decode(stream):
+            n += 1
+            last = frame.time or last
+        fps = float(stream.average_rate or 30)
+    seconds = time.perf_counter() - t0
+    c1 = os.times()
+    cpu = (c1.user - c0.user) + (c1.system - c0.system)
+    return seconds, n, last + 1.0 / fps, cpu
+
+
+def _wait(cmd: list[str]) -> tuple[float, int, str, int]:
+    """Run ``cmd``; wall seconds, peak RSS in bytes (this child only), stdout, exit code."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err)
+        # wait4, not Popen.wait: it returns the child's own rusage, whose ru_maxrss is
+        # the peak RSS of this run alone
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        text, errors = out.read().decode(errors="replace"), err.read().decode(errors="replace")
+    if proc.returncode:
+        sys.stderr.write(errors[-3000:])
+    return wall, usage.ru_maxrss * 1024, text, proc.returncode
+
+
+def measure(video: Video, profile_to: Path | None) -> dict:
+    """Every figure of one video's row; decode-only first, then the analysis runs.
+
+    Videos up to ``WARM_MAX_S`` long also get a warm ``analyze()`` (model cached).
+    """
+    dec_s, frames, video_s, dec_cpu = decode_only(video.path)
+    warm = video_s <= WARM_MAX_S
+    py = sys.executable
+    child = [py, "-c", CHILD, str(video.path), video.modality, "1" if warm else "0", ""]
+    wall_child, rss_child, out, rc = _wait(child)
+    if rc:
+        raise SystemExit(f"analyze() of {video.path} failed ({rc})")
+    res = json.loads(next(ln for ln in out.splitlines() if ln.startswith("RESULT "))[7:])
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "r.json"
+        cmd = [py, "-m", "rrmon", "analyze", str(video.path), "--json", str(report), "-q"]
+        if video.modality != "auto":
+            cmd += ["--modality", video.modality]
+        wall_cmd, rss_cmd, _, rc = _wait(cmd)
+        if rc:
+            raise SystemExit(f"rrmon analyze {video.path} failed ({rc})")
+        cmd_report = json.loads(report.read_text())
+    if profile_to is not None:
+        _wait([py, "-c", CHILD, str(video.path), video.modality, "1", str(profile_to)])
+    return {
+        "label": video.label,
+        "frames": frames,
+        "video_s": video_s,
+        "decode_s": dec_s,
+        "decode_cpu_s": dec_cpu,
+        "analyze_cold_s": res["cold_s"],
+        "analyze_warm_s": res.get("warm_s"),
+        "command_s": wall_cmd,
+        "pose_s": res["timing"].get("pose_s", 0.0),
+        "pose_warm_s": (res.get("timing_warm") or {}).get("pose_s"),
+        "timing": res["timing"],
+        "rss_analyze": res["rss_cold"],
+        "rss_command": rss_cmd,
+        "status": res["status"],
+        "rr_bpm": res["rr_bpm"],
+        "windows": len(res["windows"]),
+        "same_windows": res.get("same_windows", True) and cmd_report["windows"] == res["windows"],
+    }
+
+
+COLUMNS = (
+    ("video", lambda r: r["label"]),
+    ("video s", lambda r: f"{r['video_s']:.0f}"),
+    ("decode s", lambda r: f"{r['decode_s']:.2f}"),
+    ("decode CPU s", lambda r: f"{r['decode_cpu_s']:.1f}"),
+    ("analyze() cold s", lambda r: f"{r['analyze_cold_s']:.2f}"),
+    ("÷ decode", lambda r: f"{r['analyze_cold_s'] / r['decode_s']:.2f}"),
+    ("analyze() warm s", lambda r: _opt(r["analyze_warm_s"])),
+    ("÷ decode", lambda r: _opt(r["analyze_warm_s"], r["decode_s"])),
+    ("command s", lambda r: f"{r['command_s']:.2f}"),
+    ("÷ decode", lambda r: f"{r['command_s'] / r['decode_s']:.2f}"),
+    ("RT× decode", lambda r: f"{r['video_s'] / r['decode_s']:.1f}"),
+    ("RT× analyze cold", lambda r: f"{r['video_s'] / r['analyze_cold_s']:.1f}"),
+    ("RT× command", lambda r: f"{r['video_s'] / r['command_s']:.1f}"),
+    ("pose s cold / warm", lambda r: f"{r['pose_s']:.2f} / {_opt(r['pose_warm_s'])}"),
+    (
+        "peak RSS MiB analyze / command",
+        lambda r: f"{_mib(r['rss_analyze'])} / {_mib(r['rss_command'])}",
+    ),
+    ("RR", lambda r: f"{r['rr_bpm']:.1f}" if r["rr_bpm"] is not None else r["status"]),
+)
+
+
+def _opt(v: float | None, div: float | None = None) -> str:
+    if v is None:
+        return "—"
+    return f"{v / div:.2f}" if div else f"{v:.2f}"
+
+
+def _mib(b: int) -> str:
+    return f"{b / 2**20:.0f}"
+
+
+def table(rows: list[dict]) -> str:
+    head = [c for c, _ in COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(f(r) for _, f in COLUMNS) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(
+            ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("videos", nargs="*", type=Path)
+    ap.add_argument("--modality", default="auto", help="--modality for given VIDEOs")
+    ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--no-profile", action="store_true", help="skip the pyinstrument run")
+    ap.add_argument("--generate-only", action="store_true")
+    args = ap.parse_args(argv)
+    if args.videos:
+        videos = [Video(p, args.modality, p.name) for p in args.videos]
+    else:
+        videos = default_videos(args.cache)
+    if args.generate_only:
+        return 0
+    started = time.time()
+    load = [os.getloadavg()]
+    rows = []
+    profile_path = Path(tempfile.mkstemp(suffix=".txt")[1])
+    for i, v in enumerate(videos):
+        prof = profile_path if i == 0 and not args.no_profile else None
+        rows.append(measure(v, profile_to=prof))
+        load.append(os.getloadavg())
+        print(table(rows[-1:]).splitlines()[-1], flush=True)
+    text = table(rows)
+    print(text)
+    prof_text = profile_path.read_text() if profile_path.stat().st_size else ""
+    warm_path = profile_path.with_name(profile_path.name + ".warm")
+    if warm_path.exists():
+        prof_text += "\n\n" + warm_path.read_text()
+        warm_path.unlink()
+    profile_path.unlink()
+    write_results(args.out, rows, text, load, time.time() - started, videos, prof_text)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def write_results(
+    out: Path,
+    rows: list[dict],
+    text: str,
+    load: list[tuple[float, float, float]],
+    elapsed: float,
+    videos: list[Video],
+    prof_text: str,
+) -> None:
+    dirty = " (with uncommitted changes)" if _git("status", "--porcelain", "src") else ""
+    loads = ", ".join(f"{a:.1f}" for a, _, _ in load)
+    same = all(r["same_windows"] for r in rows)
+    detail = "\n".join(
+        f"- {r['label']}: {r['frames']} frames, {r['windows']} windows, status {r['status']}; "
+        f"timing {json.dumps(r['timing'])}"
+        for r in rows
+    )
+    body = f"""# Throughput (`benchmarks/throughput.py`)
+
+- commit: `{_git("rev-parse", "--short", "HEAD")}`{dirty}, {time.strftime("%Y-%m-%d %H:%M")}
+- machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()},
+  PyAV {av.__version__}; load average (1 min) before and after each video: {loads};
+  run took {elapsed:.0f} s
+- videos: {", ".join(f"`{v.path.name}`" for v in videos)}
+
+Columns: *decode* = PyAV decode of every frame, same threading as `FileSource`, frames
+dropped; *analyze() cold* = `rrmon.analysis.analyze` in a fresh process (ultralytics/torch
+import, model load and first inference included; the interpreter start and
+`import rrmon.analysis` excluded); *warm* = a second `analyze()` in the same process
+(model cached, as `rrmon evaluate` runs); *command* = wall time of the whole
+`rrmon analyze VIDEO --json …` process; *RT×* = video seconds / wall seconds; *pose* =
+`timing.pose_s` of the report (time the engine spent in or waiting for pose); peak RSS
+= `ru_maxrss` of that run's own process (`os.wait4`). Ratios are against the decode
+time measured in the same run, just before. *decode CPU* = user + system seconds of all
+decoder threads: video seconds / (decode CPU / cores) is the real-time factor that the
+decoder alone would reach with every core to itself.
+
+{text}
+
+Report windows identical across cold, warm and command runs: {same}.
+
+{detail}
+"""
+    if prof_text:
+        body += (
+            f"\n## Profile: pyinstrument, `analyze()` of `{videos[0].path.name}`, cold then "
+            "warm (a separate run from the table's)\n\n"
+        )
+        body += "```\n" + _trim_profile(prof_text) + "\n```\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(body)
+
+
+def _trim_profile(text: str, depth: int = 8) -> str:
+    """The call tree down to ``depth`` levels (pyinstrument indents 3 characters a level)."""
+    keep = []
+    for line in text.splitlines():
+        stripped = line.lstrip(" |`-")
+        level = (len(line) - len(stripped)) // 3
+        if level <= depth and line.strip():
+            keep.append(line.rstrip())
+    return "\n".join(keep)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
