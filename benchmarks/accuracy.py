@@ -227,7 +227,17 @@ def _fmt(v: float | None, nd: int = 2) -> str:
     return "–" if v is None else f"{v:.{nd}f}"
 
 
-def summarize(rows: list[dict]) -> str:
+def commit_id() -> str:
+    """The commit the benchmark runs, marked ``+dirty`` with uncommitted changes."""
+    git = ["git", "-C", str(ROOT)]
+    head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(
+        [*git, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
+    ).stdout.strip()
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def summarize(rows: list[dict], commit: str) -> str:
     def mae(key: str, sel=lambda r: True) -> tuple[float | None, float | None, int, int]:
         errs = [_err(r[key], r["expected"]) for r in rows if sel(r)]
         got = [e for e in errs if e is not None]
@@ -235,11 +245,7 @@ def summarize(rows: list[dict]) -> str:
             return None, None, 0, len(errs)
         return float(np.mean(got)), float(np.mean([e <= 2 for e in got])), len(got), len(errs)
 
-    lines = []
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
-    lines += [
+    lines = [
         "# Accuracy on simulated videos",
         "",
         f"Command: `python benchmarks/accuracy.py`; commit `{commit}`; "
@@ -355,8 +361,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="a handful of videos (smoke test)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "accuracy.md")
     args = ap.parse_args()
+    commit = commit_id()  # taken before the run: the code that produced the numbers
     rows = run(args.quick)
-    text = summarize(rows)
+    text = summarize(rows, commit)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     (args.out.with_suffix(".json")).write_text(json.dumps(rows, indent=1))

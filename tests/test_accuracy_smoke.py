@@ -46,6 +46,6 @@ def test_accuracy_pipeline_on_one_video(steady_video):
         "paper_windows": [(w["phase"], w["accepted"]) for w in windows],
         **base,
     }
-    text = bench.summarize([row])
+    text = bench.summarize([row], bench.commit_id())
     assert "| rrmon |" in text and "baseline: Farnebäck flow" in text
     assert path.name in text
