@@ -50,6 +50,7 @@ log = logging.getLogger(__name__)
 
 TRACE_FS = 10.0  # Hz at which the strongest signal is kept for figures
 NEIGHBOURS = 2  # accepted windows compared by the cross-window check
+LOST_AFTER = 3  # consecutive failed re-detections (1 s apart) before the subject is lost
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,6 +153,8 @@ class Engine:
         self._anchor_pending = False
         self._next_detect: float = 0.0
         self._absent: list[list[float]] = []  # [start, end] with end = inf while absent
+        self._misses: list[float] = []  # times of consecutive failed re-detections
+        self._roi_since: float | None = None  # when the first chest ROI was set
 
         self._t: list[float] = []
         self._x: list[np.ndarray] = []
@@ -260,11 +263,19 @@ class Engine:
         self._next_detect = t + (interval if self.roi is not None else min(interval, 1.0))
         if person is None:
             if self.roi is not None and not (self._absent and self._absent[-1][1] == math.inf):
-                self._absent.append([t, math.inf])
-                self._warn(f"subject left the view at t={t:.1f} s")
+                # one missed detection in a noisy frame is not a subject who left: look
+                # again within a second and declare them gone after LOST_AFTER misses,
+                # from the first miss on
+                self._misses.append(t)
+                self._next_detect = t + min(interval, 1.0)
+                if len(self._misses) >= LOST_AFTER:
+                    self._absent.append([self._misses[0], math.inf])
+                    self._warn(f"subject left the view at t={self._misses[0]:.1f} s")
+                    self._misses = []
             if rec.failure is None and self.roi is None:
                 rec.failure = RoiFailure("pose_detection", "no person detected")
             return
+        self._misses = []
         roi = chest_roi(person, frame.shape, cfg)
         if isinstance(roi, RoiFailure):
             if self.roi is None:
@@ -298,6 +309,8 @@ class Engine:
         s = self.profile.signal
         if self.roi is not None:
             self.roi_changes.append(round(t, 3))
+        else:
+            self._roi_since = t
         self.roi = box
         self._grid = block_grid(box, self.shape, s.grid_size, s.block_px)
         self._anchor_pending = self._last_row is not None
@@ -361,7 +374,9 @@ class Engine:
         if fps < p.window.min_fps:
             return self._rejected(k, start, end, "low_frame_rate", fps)
         if gaps > p.window.max_gap_s:
-            return self._rejected(k, start, end, "frame_gap", fps)
+            # a window that began before the chest ROI was found is not a frame gap
+            late = self._roi_since is not None and self._roi_since > start
+            return self._rejected(k, start, end, "roi_not_ready" if late else "frame_gap", fps)
         if any(a < end and b > start for a, b in self._absent):
             return self._rejected(k, start, end, "subject_lost", fps)
         seg = t >= start - p.window.history_s - 1e-9
