@@ -74,5 +74,6 @@ def main() -> None:
             f"[bold red]internal error:[/] {type(exc).__name__}: {exc} "
             "(run with --debug for the traceback and please report it)",
             highlight=False,
+            soft_wrap=True,
         )
         sys.exit(EXIT_INTERNAL)

@@ -21,6 +21,8 @@ from rrmon.frames import ArrayFrame, Frame, YuvFrame
 
 log = logging.getLogger(__name__)
 
+FPS_RANGE = (0.5, 1000.0)  # frame rates a camera file can plausibly claim
+
 
 def _plane(plane: av.video.plane.VideoPlane, height: int, width: int) -> np.ndarray:
     buf = np.frombuffer(plane, dtype=np.uint8)
@@ -76,7 +78,14 @@ class FileSource:
             raise InputError(f"{self.path}: unsupported video codec")
         rate = self._stream.average_rate or self._stream.guessed_rate
         fps = float(rate) if rate else 0.0
-        self.nominal_fps = fps if 0.5 <= fps <= 1000 else None
+        if fps and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            # time base or rate fields are damaged: every timestamp would be wrong too
+            self._container.close()
+            raise InputError(
+                f"{self.path}: implausible frame rate in the file ({fps:.4g} fps, expected "
+                f"{FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}); its timestamps cannot be trusted"
+            )
+        self.nominal_fps = fps or None
         self.width, self.height = ctx.width, ctx.height
         dur = None
         if self._stream.duration and self._stream.time_base:
@@ -92,21 +101,41 @@ class FileSource:
     def __iter__(self) -> Iterator[Frame]:
         index = 0
         fallback_dt = 1.0 / (self.nominal_fps or 30.0)
+        t_last, stopped = None, False
         try:
             for frame in self._container.decode(self._stream):
                 t = frame.time
-                yield to_frame(frame, float(t) if t is not None else index * fallback_dt)
-                index += 1
+                if t is None:
+                    t = index * fallback_dt
+                    self._warn_once(
+                        f"{self.path}: frames without timestamps; assuming "
+                        f"{1 / fallback_dt:g} fps"
+                    )
+                yield to_frame(frame, float(t))
+                index, t_last = index + 1, t
         except (av.error.FFmpegError, EOFError, OSError) as exc:
             msg = f"{self.path}: decoding stopped after {index} frames ({_short(exc)})"
             if index == 0:
                 raise InputError(msg) from None
+            stopped = True
             self.warnings.append(msg + "; results use the frames that were readable")
             log.warning(self.warnings[-1])
         finally:
             self._container.close()
         if index == 0:
             raise InputError(f"{self.path}: no decodable video frames")
+        expected = self.expected_frames
+        if expected and index < expected - max(2, 0.02 * expected) and not stopped:
+            # FFmpeg stops quietly at a cut; the header still counts the missing frames
+            self._warn_once(
+                f"{self.path}: the file ends after {index} of {expected} frames "
+                f"({t_last:.1f} s), it looks truncated; results use the frames that were readable"
+            )
+
+    def _warn_once(self, message: str) -> None:
+        if message not in self.warnings:
+            self.warnings.append(message)
+            log.warning(message)
 
     def first_frame(self, index: int) -> Frame:
         """Decode up to frame ``index`` (or the last one) in a separate pass."""
@@ -120,7 +149,9 @@ class FileSource:
 
 
 def _short(exc: BaseException) -> str:
-    text = str(exc).strip() or type(exc).__name__
+    # FFmpeg errors read "[Errno N] reason: 'path'"; the path is already in the message
+    reason = getattr(exc, "strerror", None) if isinstance(exc, av.error.FFmpegError) else None
+    text = str(reason or exc).strip() or type(exc).__name__
     return text.splitlines()[0][:200]
 
 

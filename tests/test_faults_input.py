@@ -1,0 +1,217 @@
+"""Input that is not usable, and a truncated file that partly is (issue 8).
+
+Each unusable input must give one line on stderr naming the file and the problem, exit
+code 3 and no traceback (``--debug`` shows one). Most cases call ``rrmon.cli.main`` in
+this process, which is the same code path as the installed script; a few run
+``python -m rrmon`` in a subprocess to prove the whole chain.
+"""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+from test_live_data import ROI, breathing_frames, write_bag
+
+from rrmon import cli
+from rrmon.analysis import Request, analyze
+from rrmon.config import Modality
+from rrmon.errors import EXIT_INPUT, EXIT_INTERNAL, InputError
+from rrmon.sources import open_source
+
+DURATION_S = 40.0
+
+
+def write_video(
+    path: Path,
+    codec: str = "libx264rgb",
+    fmt: str | None = None,
+    n: int | None = None,
+    options: dict[str, str] | None = None,
+    duration_s: float = DURATION_S,
+) -> Path:
+    """The breathing scene of ``test_live_data`` at 10 fps in any codec and container."""
+    pix = {"libx264rgb": "rgb24", "mjpeg": "yuvj420p"}.get(codec, "yuv420p")
+    with av.open(str(path), "w", format=fmt, options=options or {}) as out:
+        stream = out.add_stream(codec, rate=10)
+        stream.height, stream.width = 96, 128
+        stream.pix_fmt = pix
+        if codec.startswith("libx264"):
+            stream.options = {"qp": "0", "preset": "ultrafast"}
+        stream.codec_context.time_base = Fraction(1, 10)
+        for k, (_t, img) in enumerate(breathing_frames(duration_s)):
+            if n is not None and k >= n:
+                break
+            frame = av.VideoFrame.from_ndarray(img, format="rgb24")
+            frame.pts = k
+            out.mux(stream.encode(frame))
+        out.mux(stream.encode())
+    return path
+
+
+def cut(src: Path, dst: Path, fraction: float) -> Path:
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * fraction)])
+    return dst
+
+
+@pytest.fixture(scope="module")
+def media(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("faults")
+    m: dict[str, Path] = {"dir": root}
+    m["mp4"] = write_video(root / "good.mp4")  # moov at the end, as most encoders write
+    m["faststart"] = write_video(root / "fast.mp4", options={"movflags": "faststart"})
+    m["mkv"] = write_video(root / "good.mkv")
+    m["avi"] = write_video(root / "good.avi", codec="mpeg4")
+    m["small_avi"] = write_video(root / "small.avi", codec="mpeg4", n=40)
+    (root / "empty.mp4").write_bytes(b"")
+    m["empty"] = root / "empty.mp4"
+    (root / "notes.mp4").write_text("meeting notes, definitely not a video\n")
+    m["text"] = root / "notes.mp4"
+    m["missing"] = root / "gone.mp4"
+    # an audio-only MP4
+    with av.open(str(root / "audio.mp4"), "w") as out:
+        stream = out.add_stream("aac", rate=16000)
+        for i in range(10):
+            frame = av.AudioFrame.from_ndarray(
+                np.zeros((1, 1024), np.float32), format="fltp", layout="mono"
+            )
+            frame.sample_rate, frame.pts = 16000, i * 1024
+            out.mux(stream.encode(frame))
+        out.mux(stream.encode())
+    m["audio"] = root / "audio.mp4"
+    # an AVI whose codec FourCC no decoder knows
+    avi = m["small_avi"].read_bytes()
+    (root / "alien.avi").write_bytes(avi.replace(b"FMP4", b"ZQ9X"))
+    m["codec"] = root / "alien.avi"
+    # frame-rate metadata: 1 000 000 fps, and one frame per 11.6 days (AVI strh scale/rate)
+    rate_at = avi.index(b"vidsFMP4") + 20  # fccType, fccHandler, flags, …
+    assert struct.unpack("<II", avi[rate_at : rate_at + 8]) == (1, 10)
+    for name, scale, rate in (("fast", 1, 1_000_000), ("slow", 1_000_000, 1)):
+        p = root / f"rate_{name}.avi"
+        p.write_bytes(avi[:rate_at] + struct.pack("<II", scale, rate) + avi[rate_at + 8 :])
+        m[f"rate_{name}"] = p
+    # an MP4 whose media time scale is zero
+    mp4 = bytearray(write_video(root / "short.mp4", n=40).read_bytes())
+    at = mp4.index(b"mdhd") + 16
+    mp4[at : at + 4] = struct.pack(">I", 0)
+    (root / "timescale0.mp4").write_bytes(bytes(mp4))
+    m["rate_zero"] = root / "timescale0.mp4"
+    return m
+
+
+def run_main(monkeypatch: pytest.MonkeyPatch, capsys, *args: str) -> tuple[int, str, str]:
+    """``rrmon ARGS`` in this process: (exit code, stdout, stderr)."""
+    monkeypatch.setattr(sys, "argv", ["rrmon", *args])
+    code = 0
+    try:
+        cli.main()
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rrmon", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def assert_one_line_error(err: str, path: Path, *words: str) -> None:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert lines[0].startswith("error:") and str(path) in lines[0], lines[0]
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+UNUSABLE = {
+    "missing": "no such file",
+    "empty": "empty",
+    "text": "not a readable video",
+    "audio": "no video stream",
+    "codec": "unsupported video codec",
+    "rate_fast": "frame rate",
+    "rate_slow": "frame rate",
+    "rate_zero": "frame rate",
+}
+
+
+@pytest.mark.parametrize("case", sorted(UNUSABLE))
+def test_unusable_input_is_one_line_and_exit_3(case, media, monkeypatch, capsys) -> None:
+    path = media[case]
+    code, _out, err = run_main(monkeypatch, capsys, "analyze", str(path), "--roi", ROI, "-q")
+    assert code == EXIT_INPUT
+    assert_one_line_error(err, path, UNUSABLE[case])
+
+
+def test_mp4_cut_before_its_index_is_unreadable(media, monkeypatch, capsys) -> None:
+    path = cut(media["mp4"], media["dir"] / "cut_index.mp4", 0.6)
+    code, _out, err = run_main(monkeypatch, capsys, "analyze", str(path), "--roi", ROI, "-q")
+    assert code == EXIT_INPUT
+    assert_one_line_error(err, path, "not a readable video")
+    assert "Errno" not in err  # the reason, not FFmpeg's error number
+
+
+@pytest.mark.parametrize("kind", ["faststart", "mkv", "avi"])
+def test_truncated_file_gives_results_for_the_readable_frames(kind, media) -> None:
+    path = cut(media[kind], media["dir"] / f"cut_{media[kind].name}", 0.7)
+    report, _engine = analyze(Request({Modality.RGB: str(path)}, roi=ROI))
+    assert report["status"] == "ok"
+    assert report["rr_bpm"] == pytest.approx(15.0, abs=0.5)
+    assert 15.0 < report["duration_s"] < DURATION_S - 2.0
+    assert any("truncated" in w and str(path) in w for w in report["warnings"]), report["warnings"]
+
+
+def test_complete_files_have_no_truncation_warning(media) -> None:
+    for kind in ("mp4", "faststart", "mkv", "avi"):
+        src = open_source(media[kind])
+        assert sum(1 for _ in src) == int(DURATION_S * 10)
+        assert src.warnings == [], kind
+
+
+def test_zero_byte_and_folder_and_missing_raise_input_error(media) -> None:
+    for path in (media["empty"], media["dir"], media["missing"]):
+        with pytest.raises(InputError, match=str(path)):
+            open_source(path)
+
+
+def test_bag_without_the_topic_is_one_line_and_exit_3(tmp_path, monkeypatch, capsys) -> None:
+    bag = write_bag(tmp_path / "bag", {"/cam/rgb": ("bgr8", breathing_frames(1.0))})
+    code, _out, err = run_main(
+        monkeypatch, capsys, "analyze", str(bag), "--topic", "/cam/nir", "--roi", ROI, "-q"
+    )
+    assert code == EXIT_INPUT
+    assert_one_line_error(err, bag, "no image topic '/cam/nir'", "/cam/rgb")
+
+
+def test_bug_is_exit_4_with_one_line(media, monkeypatch, capsys) -> None:
+    import rrmon.commands.analyze as analyze_cmd
+
+    def broken(*_a, **_k):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(analyze_cmd, "analyze", broken)
+    code, _out, err = run_main(monkeypatch, capsys, "analyze", str(media["mp4"]), "-q")
+    assert code == EXIT_INTERNAL
+    assert err.count("\n") == 1 and "internal error" in err and "--debug" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_real_command_line_one_line_and_debug_traceback(media) -> None:
+    path = media["text"]
+    plain = run_cli("analyze", str(path), "--roi", ROI)
+    assert plain.returncode == EXIT_INPUT
+    assert_one_line_error(plain.stderr, path, "not a readable video")
+    debug = run_cli("--debug", "analyze", str(path), "--roi", ROI)
+    assert debug.returncode != 0
+    assert "Traceback" in debug.stderr and "InputError" in debug.stderr
