@@ -83,7 +83,15 @@ class ArrayFrame:
             px = img[rows, cols, 1] if channel == "green" else img[rows, cols].mean(axis=-1)
         else:
             px = img[rows, cols]
-        px = np.nan_to_num(px.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0, copy=False)
+        px = px.astype(np.float64, copy=False)
+        if img.dtype.kind == "f":
+            # a camera driver's NaN/inf pixels are left out; a block with none finite is
+            # NaN, and the engine drops that frame (a 0 would inject a step)
+            ok = np.isfinite(px)
+            if not ok.all():
+                n = ok.sum(axis=(1, 2))
+                with np.errstate(invalid="ignore"):
+                    return np.where(ok, px, 0.0).sum(axis=(1, 2)) / n * self._scale()
         return px.mean(axis=(1, 2)) * self._scale()
 
     def rgb(self) -> np.ndarray:
