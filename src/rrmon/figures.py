@@ -128,9 +128,15 @@ def save_roi_png(
     grid_size: int,
     block_px: int,
     blur: bool = True,
+    others: Sequence[Person] = (),
 ) -> Path:
-    """``roi.png``: detection frame with keypoints, chest ROI and grid blocks drawn."""
-    img = blur_faces(rgb, [person] if person else [], keep=roi) if blur else rgb.copy()
+    """``roi.png``: detection frame with keypoints, chest ROI and grid blocks drawn.
+
+    ``others`` are the other people in the frame: their faces are blurred too.
+    """
+    people = [person] if person else []
+    people += [p for p in others if p is not person]
+    img = blur_faces(rgb, people, keep=roi) if blur else rgb.copy()
     thick = max(1, min(img.shape[:2]) // 400)
     if person is not None:
         kp = person.keypoints

@@ -47,6 +47,7 @@ def write_outputs(
                 s.grid_size,
                 s.block_px,
                 blur=blur,
+                others=rec.people,
             )
         )
     return written

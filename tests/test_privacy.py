@@ -1,0 +1,158 @@
+"""Privacy (issue 8): faces blurred in every image rrmon writes, no image data in reports.
+
+The test image is sensor noise, so any blur shows as a collapse of the local spread of
+pixel values; an unblurred region is byte-identical to the input.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from test_faults_engine import ScriptedPose, frames, person
+from test_faults_input import run_main
+from test_live_data import ROI, breathing_frames, write_mp4
+
+from rrmon.config import Modality, load_profile
+from rrmon.engine import Engine, run
+from rrmon.figures import face_region, save_roi_png
+from rrmon.frames import ArrayFrame
+from rrmon.outputs import write_outputs
+from rrmon.report import build_report
+
+H, W = 360, 640
+
+
+def noise() -> np.ndarray:
+    return np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
+
+
+def at(x: float, y: float, scale: float = 1.0):
+    """A person whose face is centred near (x, y)."""
+    return person(
+        x0=x - 40 * scale, x1=x + 40 * scale, y_shoulder=y + 40 * scale, y_hip=y + 160 * scale
+    )
+
+
+def patch(img: np.ndarray, x: float, y: float, r: int = 6) -> np.ndarray:
+    """The pixels just above a face's eyes (no skeleton line crosses them)."""
+    x, y = int(x), int(y)
+    return img[y - r : y, x - r : x + r]
+
+
+def read(path: Path) -> np.ndarray:
+    return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+
+
+def is_blurred(out: np.ndarray, src: np.ndarray, x: float, y: float) -> bool:
+    return patch(out, x, y).std() < 0.3 * patch(src, x, y).std()
+
+
+def test_roi_png_blurs_the_face_by_default_and_not_with_no_blur(tmp_path: Path) -> None:
+    img, subject = noise(), at(320, 80)
+    eyes_y = subject.keypoints[1, 1]
+    save_roi_png(tmp_path / "blur.png", img, (280, 120, 360, 200), subject, 8, 20)
+    save_roi_png(tmp_path / "raw.png", img, (280, 120, 360, 200), subject, 8, 20, blur=False)
+    assert is_blurred(read(tmp_path / "blur.png"), img, 320, eyes_y)
+    assert np.array_equal(patch(read(tmp_path / "raw.png"), 320, eyes_y), patch(img, 320, eyes_y))
+    # the chest itself is not blurred: the figure is for checking the ROI
+    far = read(tmp_path / "blur.png")[300:340, 40:80]
+    assert np.array_equal(far, img[300:340, 40:80])
+
+
+def test_every_person_in_view_is_blurred_not_only_the_subject(tmp_path: Path) -> None:
+    """A bystander in the detection frame is a person too (several people, issue 8)."""
+    subject, bystander = at(200, 80), at(520, 60, scale=0.6)
+    img = noise()
+    pose = ScriptedPose([subject, bystander])
+    profile = load_profile("generic", overrides={"signal": {"discard_frames": 0}})
+    engine = Engine(profile, Modality.RGB, pose=pose)
+    engine.push(ArrayFrame(0.0, img))  # the detection frame
+    assert engine.pose_record.person is subject
+    report = build_report(engine, input_name="x", modality_reason="x")
+    written = write_outputs(report, engine, tmp_path)
+    out = read(tmp_path / "roi.png")
+    assert tmp_path / "roi.png" in written
+    for p in (subject, bystander):
+        assert is_blurred(out, img, p.keypoints[0, 0], p.keypoints[1, 1]), p.box
+
+
+def test_face_region_without_face_keypoints_uses_the_box_or_shoulders() -> None:
+    p = at(320, 80)
+    p.keypoints[:5, 2] = 0.0  # face keypoints not seen (turned away, hood)
+    (cx, cy), r = face_region(p)
+    assert abs(cx - 320) < 2 and cy < p.keypoints[5, 1] and r >= 12
+    p.keypoints[5:7, 2] = 0.0  # and no shoulders either: the top of the box
+    (cx, cy), r = face_region(p)
+    assert p.box[1] <= cy < p.box[3] and r >= 12
+
+
+def test_fixed_roi_blurs_everything_outside_it(tmp_path: Path) -> None:
+    img = noise()
+    save_roi_png(tmp_path / "roi.png", img, (200, 100, 440, 260), None, 8, 20)
+    out = read(tmp_path / "roi.png")
+    assert out[10:40, 10:40].std() < 0.3 * img[10:40, 10:40].std()
+    assert out[300:340, 500:600].std() < 0.3 * img[300:340, 500:600].std()
+    inside = (slice(150, 160), slice(215, 225))  # between grid lines
+    assert out[inside].std() > 0.8 * img[inside].std()
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_mp4(tmp_path_factory.mktemp("privacy") / "v.mp4", breathing_frames(25.0))
+
+
+def _row_spread(img: np.ndarray) -> float:
+    """Spread along rows in a corner outside the ROI: the sensor noise (the ramp is vertical)."""
+    return float(img[2:12, 2:30, 1].astype(float).std(axis=1).mean())
+
+
+def test_cli_blurs_by_default_and_no_blur_turns_it_off(video, tmp_path, monkeypatch, capsys):
+    for name, extra in (("default", []), ("raw", ["--no-blur"])):
+        code, _o, _e = run_main(
+            monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "--out",
+            str(tmp_path / name), "-q", *extra,
+        )  # fmt: skip
+        assert code == 0
+    raw_spread = _row_spread(next(breathing_frames(1.0))[1])
+    assert _row_spread(read(tmp_path / "raw" / "roi.png")) == pytest.approx(raw_spread, rel=0.3)
+    assert _row_spread(read(tmp_path / "default" / "roi.png")) < 0.5 * raw_spread
+
+
+def _walk(value, path="report"):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _walk(v, f"{path}.{k}")
+    elif isinstance(value, list):
+        yield path, value
+        for i, v in enumerate(value):
+            yield from _walk(v, f"{path}[{i}]")
+    else:
+        yield path, value
+
+
+def test_reports_and_csvs_hold_no_image_data(tmp_path: Path) -> None:
+    engine = Engine(load_profile("generic"), Modality.RGB, pose=ScriptedPose([person()]))
+    run(frames(30.0), engine)
+    report = build_report(engine, input_name="v.mp4", modality_reason="test")
+    write_outputs(report, engine, tmp_path, tmp_path / "r.json")
+    for name in ("report.json", "r.json"):
+        text = (tmp_path / name).read_text()
+        assert len(text) < 40_000  # windows and a few numbers, never pixels
+        for where, value in _walk(json.loads(text)):
+            if isinstance(value, list):
+                assert len(value) <= max(64, len(report["windows"])), where
+                assert not any(isinstance(v, list) for v in value), where  # image-shaped
+            elif isinstance(value, str):
+                assert len(value) < 300, where  # no base64 or data: URLs
+    with open(tmp_path / "windows.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(report["windows"])
+    assert all(len(v) < 40 for row in rows for v in row.values())
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "r.json", "report.json", "roi.png", "signals.png", "windows.csv",
+    ]  # fmt: skip
