@@ -9,7 +9,7 @@ paper §III-A, read from the RGB camera's initial detection frame.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -48,10 +48,22 @@ class Request:
     source_options: dict[str, Any] = field(default_factory=dict)
 
 
+MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
+
+
 def make_inputs(
-    video: str | None, modality: str, cameras: Mapping[Modality, str | None]
+    video: str | None,
+    modality: str,
+    rgb: str | None = None,
+    nir: str | None = None,
+    thermal: str | None = None,
+    lowlight: str | None = None,
 ) -> dict[Modality, str]:
     """Map the command line's VIDEO and ``--rgb/--nir/--thermal/--lowlight`` to inputs."""
+    if modality not in MODALITY_CHOICES:
+        raise UsageError(f"--modality {modality}: choose one of {', '.join(MODALITY_CHOICES)}")
+    cameras = {Modality.RGB: rgb, Modality.NIR: nir, Modality.THERMAL: thermal}
+    cameras[Modality.LOWLIGHT] = lowlight
     given = {m: p for m, p in cameras.items() if p}
     if video and given:
         raise UsageError("give either VIDEO or --rgb/--nir/--thermal/--lowlight, not both")

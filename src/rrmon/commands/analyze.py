@@ -17,15 +17,13 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from rrmon.analysis import AUTO, Request, analyze, make_inputs
-from rrmon.config import PLATFORMS, Modality
-from rrmon.errors import UsageError
+from rrmon.analysis import AUTO, MODALITY_CHOICES, Request, analyze, make_inputs
+from rrmon.config import PLATFORMS
 from rrmon.outputs import write_outputs
 from rrmon.timing import StageTimer
 
 console = Console(soft_wrap=True)
 
-MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
 
 
 def telemetry_context(path: Path | None, interval: float, timer: StageTimer) -> Any:
@@ -88,16 +86,12 @@ def analyze_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Estimate the respiratory rate of the person in a recorded video."""
-    if modality not in MODALITY_CHOICES:
-        raise UsageError(f"--modality {modality}: choose one of {', '.join(MODALITY_CHOICES)}")
-    cams = {Modality.RGB: rgb, Modality.NIR: nir, Modality.THERMAL: thermal}
-    cams[Modality.LOWLIGHT] = lowlight
     if video == "demo" and not Path(video).exists():
         from rrmon.commands.demo import demo_video
 
         video = str(demo_video(Path("demo-output"))[0])
     req = Request(
-        inputs=make_inputs(video, modality, cams),
+        inputs=make_inputs(video, modality, rgb, nir, thermal, lowlight),
         modality=modality,
         platform=platform,
         config_file=config,

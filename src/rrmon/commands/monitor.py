@@ -15,10 +15,15 @@ from typing import Any
 import typer
 from rich.console import Console
 
-from rrmon.analysis import AUTO, Request, build_engine, load_request_profile, make_inputs
-from rrmon.commands.analyze import MODALITY_CHOICES
+from rrmon.analysis import (
+    AUTO,
+    MODALITY_CHOICES,
+    Request,
+    build_engine,
+    load_request_profile,
+    make_inputs,
+)
 from rrmon.config import PLATFORMS, Modality
-from rrmon.errors import UsageError
 from rrmon.live import (
     JsonlSink,
     LiveDisplay,
@@ -102,17 +107,13 @@ def monitor_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live table."),
 ) -> None:
     """Monitor the respiratory rate live, with an update every 5 s."""
-    if modality not in MODALITY_CHOICES:
-        raise UsageError(f"--modality {modality}: choose one of {', '.join(MODALITY_CHOICES)}")
-    cams = {Modality.RGB: rgb, Modality.NIR: nir, Modality.THERMAL: thermal}
-    cams[Modality.LOWLIGHT] = lowlight
     overrides: dict[str, Any] = {}
     if horizon is not None:
         overrides["rate"] = {"horizon_s": horizon}
     if redetect is not None:
         overrides["pose"] = {"redetect_s": redetect}
     req = Request(
-        inputs=make_inputs(source, modality, cams),
+        inputs=make_inputs(source, modality, rgb, nir, thermal, lowlight),
         modality=modality,
         platform=platform,
         config_file=config,
