@@ -108,8 +108,7 @@ class FileSource:
                 if t is None:
                     t = index * fallback_dt
                     self._warn_once(
-                        f"{self.path}: frames without timestamps; assuming "
-                        f"{1 / fallback_dt:g} fps"
+                        f"{self.path}: frames without timestamps; assuming {1 / fallback_dt:g} fps"
                     )
                 yield to_frame(frame, float(t))
                 index, t_last = index + 1, t
