@@ -25,7 +25,6 @@ from rrmon.timing import StageTimer
 console = Console(soft_wrap=True)
 
 
-
 def telemetry_context(path: Path | None, interval: float, timer: StageTimer) -> Any:
     """A telemetry sampler labelled by the timer's stage, or a no-op without ``path``."""
     if path is None:
