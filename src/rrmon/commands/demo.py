@@ -74,7 +74,8 @@ def _phase_rates(truth: dict) -> str:
     for phase in ("normal", "hold", "deep"):
         r = [x for x, p in zip(rates, phases, strict=True) if p == phase]
         if r:
-            parts.append(f"{phase} {sum(r) / len(r):.1f} BPM")
+            mean = sum(r) / len(r)
+            parts.append(f"{phase} {mean:.1f} BPM" if mean > 0 else f"{phase} (no breathing)")
     return ", ".join(parts)
 
 
