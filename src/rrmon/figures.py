@@ -34,17 +34,24 @@ def draw_signal_panel(
     title: str = "",
     rr_bpm: float | None = None,
 ) -> None:
-    """Strongest band-passed signal over time; rejected windows shaded red, RR marked."""
+    """Strongest band-passed signal over time; rejected windows shaded red, RR marked.
+
+    The trace is each window's newest step of its strongest signal, so each stretch of
+    it, and its shading, belongs to exactly one window.
+    """
     traces = [(w.trace_t, w.trace_y) for w in windows if w.trace_t.size]
     if traces:
         t = np.concatenate([a for a, _ in traces])
         y = np.concatenate([b for _, b in traces])
         ax.plot(t, y, lw=0.8, color="tab:blue")
     for w in windows:
+        # the stretch of the trace this window contributed (its newest step; all of it
+        # for the first), so overlapping windows do not paint over each other
+        lo, hi = (w.trace_t[0], w.trace_t[-1]) if w.trace_t.size else (w.start_s, w.end_s)
         if not w.accepted:
-            ax.axvspan(w.start_s, w.end_s, color="red", alpha=0.12, lw=0)
+            ax.axvspan(lo, hi, color="red", alpha=0.15, lw=0)
         elif w.rr_bpm is not None:
-            mid = (w.start_s + w.end_s) / 2
+            mid = (lo + hi) / 2
             ax.plot([mid], [2.6], marker="v", color="tab:green", ms=4)
             ax.annotate(f"{w.rr_bpm:.1f}", (mid, 2.8), ha="center", fontsize=6)
     ax.set_ylim(-3.2, 3.4)
@@ -65,7 +72,7 @@ def save_signals_png(
     ax.text(
         0.01,
         0.02,
-        "red: SQI-rejected windows; ▼ accepted window RR (BPM)",
+        "each stretch = a window's newest step: red = SQI-rejected, ▼ = accepted, its RR (BPM)",
         transform=ax.transAxes,
         fontsize=7,
         color="0.3",
