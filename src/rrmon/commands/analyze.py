@@ -18,7 +18,7 @@ from rich.progress import (
 )
 
 from rrmon.analysis import AUTO, MODALITY_CHOICES, Request, analyze, make_inputs
-from rrmon.config import PLATFORMS
+from rrmon.config import PLATFORMS, load_profile
 from rrmon.outputs import write_outputs
 from rrmon.timing import StageTimer
 
@@ -85,6 +85,8 @@ def analyze_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Estimate the respiratory rate of the person in a recorded video."""
+    # configuration errors come before any work, the demo's simulation included
+    load_profile(platform, config)
     if video == "demo" and not Path(video).exists():
         from rrmon.commands.demo import demo_video
 
