@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -170,8 +170,7 @@ def build_engine(
             parse_fixed_roi(roi, (1000, 1000))  # syntax check before any decoding
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-        fixed = lambda shape: parse_fixed_roi(roi, shape)  # noqa: E731
-        return Engine(profile, modality, fixed_roi=fixed, timer=timer)
+        return Engine(profile, modality, fixed_roi=partial(parse_fixed_roi, roi), timer=timer)
     return Engine(profile, modality, pose=pose or pose_for(profile), timer=timer)
 
 

@@ -85,11 +85,10 @@ def analyze_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Estimate the respiratory rate of the person in a recorded video."""
-    # configuration errors come before any work, the demo's simulation included
-    load_profile(platform, config)
     if video == "demo" and not Path(video).exists():
         from rrmon.commands.demo import demo_video
 
+        load_profile(platform, config)  # configuration errors before the demo's simulation
         video = str(demo_video(Path("demo-output"))[0])
     req = Request(
         inputs=make_inputs(video, modality, rgb, nir, thermal, lowlight),
