@@ -12,6 +12,7 @@ import pytest
 
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, load_profile
+from rrmon.extract import BlockSignals
 from rrmon.reasons import Reason
 from rrmon.window import WindowHistory, WindowMethod, analyse_window
 
@@ -79,52 +80,55 @@ def test_a_50_percent_drop_is_a_hypopnea_and_keeps_its_rate() -> None:
     assert during and all(w.accepted and abs(w.rr_bpm - 15.0) < 0.6 for w in during)
 
 
-def test_a_drop_a_faint_baseline_cannot_resolve_gives_no_rate() -> None:
-    # a baseline ~10 noise floors: a 95 % drop and a 70 % one look alike
-    log = windows_of(*blocks(0.15 * envelope(100.0, [(40.0, 70.0, 0.05)])))
-    assert all(w.snr < METHOD.breathing.snr_detect for w in log.windows[:6])
-    inside = [w for w in log.windows if w.start_s >= 40.0 and w.end_s <= 70.0]
-    assert inside and all(w.rr_bpm is None and not w.accepted for w in inside)
-    assert Reason.REDUCED in {w.reason for w in inside}
-    # an apnea only where the excursion has fallen into the noise, and never before
-    assert all(e.type == "apnea" and 40.0 <= e.start_s < 70.0 for e in log.events)
+def test_a_faint_baseline_is_no_baseline_and_a_hold_there_is_never_absent() -> None:
+    # breathing ~3 noise floors above the noise: below detect_snr, so it forms no
+    # baseline; without a scale nothing says breathing would have shown: unknown
+    log = windows_of(*blocks(0.07 * envelope(100.0, [(40.0, 70.0, 0.05)])))
     before = [w for w in log.windows if w.end_s <= 40.0]
+    assert all(w.snr < METHOD.breathing.detect_snr for w in before)
     assert all(w.accepted and abs(w.rr_bpm - 15.0) < 0.6 for w in before)
+    inside = [w for w in log.windows if w.start_s >= 40.0 and w.end_s <= 70.0]
+    assert inside and all(w.rr_bpm is None for w in inside)  # the SQI sees no periodicity
+    assert all(w.breathing == "unknown" and w.breathing_note == Reason.NO_SCALE for w in inside)
+    assert log.events == [] and "absent" not in {w.breathing for w in log.windows}
 
 
-def test_a_70_percent_drop_against_a_faint_baseline_is_not_an_apnea() -> None:
-    log = windows_of(*blocks(0.15 * envelope(100.0, [(40.0, 70.0, 0.3)])))
+def test_a_70_percent_drop_is_not_an_apnea() -> None:
+    log = windows_of(*blocks(envelope(100.0, [(40.0, 70.0, 0.3)])))
     assert not [e for e in log.events if e.type == "apnea"]
 
 
-def test_a_periodicity_below_the_calibrated_noise_floor_gives_no_rate() -> None:
-    # a faint 15 BPM wave on chest blocks whose noise (above the band) says that much
-    # in-band power is noise; the blocks away from the subject vouch for the floor
-    rng = np.random.default_rng(4)
-    t = np.arange(int(45 * FS)) / FS
-    wave = 0.2 * np.sin(2 * np.pi * 0.25 * t)
-    hiss = np.diff(rng.standard_normal((t.size + 1, 64)), axis=0)  # blue: mostly above band
-    x = 100 + wave[:, None] + 0.5 * hiss
-    background = 100 + 0.5 * rng.standard_normal((t.size, 32))
-    gate_off = WindowMethod.from_profile(
-        load_profile("generic", overrides={"breathing": {"gate": False}}), Modality.RGB
-    )
-    for method, gives_rate in ((gate_off, True), (METHOD, False)):
-        history = WindowHistory()
-        for k, end in enumerate((15.0, 20.0, 25.0)):
-            w, history = analyse_window(
-                t, x, start=end - 15.0, end=end, method=method, history=history, index=k,
-                reference=background, roi_px=20,
-            )  # fmt: skip
-            assert w.snr < 1.0
-            assert (w.rr_bpm is not None) == gives_rate  # the SQI alone accepts it
-            if not gives_rate:
-                assert w.reason == Reason.NOISE_FLOOR
+def scaled(x: np.ndarray, px_per_mm: float) -> tuple[BlockSignals, float]:
+    """Block displacements (px) of a subject ``px_per_mm`` large: a motion measure."""
+    return BlockSignals(x, None, np.ones(x.shape[1])), 1000.0 * px_per_mm
 
 
-def test_noise_only_from_the_first_frame_is_breathing_absent_without_a_rate() -> None:
+def windows_at_scale(t: np.ndarray, x: np.ndarray, px_per_mm: float) -> WindowLog:
+    signals, px_per_m = scaled(x, px_per_mm)
+    log, history = WindowLog(), WindowHistory()
+    for k, end in enumerate(np.arange(15.0, t[-1] + 1e-9, 5.0)):
+        w, history = analyse_window(
+            t, {"motion": signals}, start=end - 15.0, end=end, method=METHOD,
+            history=history, px_per_m=px_per_m, index=k,
+        )  # fmt: skip
+        log.add(w)
+    return log
+
+
+def test_a_tiny_subject_in_white_noise_is_unknown_never_absent() -> None:
+    # 0.05 px per mm (a person far away): 1 mm of chest rise is lost in 0.2 px of noise
     t, x = blocks(np.zeros(int(60 * FS)))
-    log = windows_of(t, x)
+    log = windows_at_scale(t, x, px_per_mm=0.05)
+    assert all(w.breathing == "unknown" for w in log.windows)
+    assert all(w.breathing_note == Reason.BELOW_DETECTION_LIMIT for w in log.windows)
+    assert log.events == [] and log.breathing != "absent"
+    assert all(w.expected_snr < METHOD.breathing.detect_snr for w in log.windows)
+
+
+def test_a_large_subject_without_motion_is_absent_without_a_rate() -> None:
+    # 5 px per mm: 1 mm of breathing would stand far above 0.2 px of noise; none does
+    t, x = blocks(np.zeros(int(60 * FS)))
+    log = windows_at_scale(t, x, px_per_mm=5.0)
     assert all(not w.accepted and w.rr_bpm is None for w in log.windows)
     # one window at the floor could be a slow breath; from the second on it is an absence
     assert log.windows[0].reason != Reason.BREATHING_ABSENT
@@ -132,6 +136,26 @@ def test_noise_only_from_the_first_frame_is_breathing_absent_without_a_rate() ->
     assert log.breathing == "absent"
     (event,) = log.events  # nobody breathing in view is an apnea to report at once
     assert event.type == "apnea" and event.baseline == "noise_floor" and event.end_s is None
+
+
+def test_a_large_subject_breathing_2_mm_is_present_with_its_rate() -> None:
+    px_per_mm = 5.0  # a 2 mm rise: 10 px peak to peak, in 0.2 px of noise
+    t, x = blocks(np.full(int(60 * FS), 0.5 * 2.0 * px_per_mm))
+    log = windows_at_scale(t, x, px_per_mm)
+    assert all(w.breathing == "present" for w in log.windows)
+    assert all(w.accepted and abs(w.rr_bpm - 15.0) < 0.6 for w in log.windows)
+    assert all(w.expected_snr >= METHOD.breathing.detect_snr for w in log.windows)
+
+
+def test_a_far_faint_clean_signal_keeps_its_rate() -> None:
+    # breathing 3 noise floors above the noise on a far subject (0.1 px per mm): the
+    # SQI accepts it, nothing may take that rate away, and nothing calls it absent
+    t, x = blocks(np.full(int(60 * FS), 0.08), noise=0.2, seed=7)
+    log = windows_at_scale(t, x, px_per_mm=0.1)
+    assert all(w.expected_snr < METHOD.breathing.detect_snr for w in log.windows)
+    assert sum(w.accepted for w in log.windows) >= len(log.windows) - 1
+    assert all(abs(w.rr_bpm - 15.0) < 0.6 for w in log.windows if w.accepted)
+    assert "absent" not in {w.breathing for w in log.windows} and log.events == []
 
 
 def test_steady_breathing_with_slow_amplitude_drift_has_no_event() -> None:
@@ -155,7 +179,7 @@ def test_breathing_that_resumes_ends_the_apnea_and_the_rule_is_causal() -> None:
 
 
 def test_an_absence_from_the_first_frame_ends_when_breathing_appears() -> None:
-    log = windows_of(*blocks(envelope(80.0, [(0.0, 30.0, 0.0)]), seed=5))
+    log = windows_at_scale(*blocks(envelope(80.0, [(0.0, 30.0, 0.0)]), seed=5), px_per_mm=5.0)
     (event,) = log.events
     assert event.baseline == "noise_floor" and event.end_s is not None
     assert 25.0 <= event.end_s <= 40.0

@@ -1,39 +1,38 @@
-"""Is the person breathing? The amplitude reference, apnea and hypopnea (beyond the paper).
+"""Is the person breathing? Detectability, apnea and hypopnea (beyond the paper).
 
 The SQI (paper §III-D) works on z-normalised signals, so it judges periodicity, not
-amplitude: a little residual motion or periodic noise during a breath-hold, scaled to unit
-variance, can look like breathing. This stage looks at the amplitude in the signal's own
-units (block intensity, before normalisation) and maps the AASM scoring rule onto it:
+amplitude. This stage reads the amplitude in the signal's own units and makes one
+decision, stated in three sentences:
 
-* **apnea**: the peak signal excursion drops by ≥ 90 % from the pre-event baseline for
-  ≥ 10 s; **hypopnea**: a drop of ≥ 30 % for ≥ 10 s (AASM Manual for the Scoring of Sleep
-  and Associated Events, v2.6, rules 1A and 1B of the respiratory chapter).
-* The excursion of a block is its in-band power above the **noise floor**, measured in the
-  same window: the out-of-band residual of the same block (temporal sensor noise is
-  white, so its in-band share follows from the bandwidths) and, where the frame has
-  blocks away from the subject, their in-band power (what the camera and codec produce on
-  a still scene). ``ratio`` = √(excess power / baseline excess power), median over the
-  blocks that carried the baseline breathing.
-* The **baseline** is the per-block excess power of the accepted windows of the last
-  ``baseline_s`` seconds (AASM: the pre-event baseline). Without one (a subject who never
-  breathes from the first frame) a window in which three quarters of the chest blocks
-  stay below ``snr_absent`` noise floors is "at the noise floor"; the second such window
-  in a row, if the SQI rejects it, means breathing absent, if the subject is
-  large enough in the image (``min_roi_px``) for that to mean anything; the first
-  accepted window above the floor ends that absence.
-* The rule is causal: each sample of the smoothed excursion is examined once, a few
-  seconds after it was recorded, so live and offline runs give the same events.
+1. **Against a baseline.** Where the subject was seen breathing plainly (accepted windows
+   of the last ``baseline_s`` whose excursion stood ``detect_snr`` noise floors above the
+   noise), the window's excursion is compared with that baseline and the AASM rule
+   applies: a drop of ≥ 90 % for ≥ 10 s is an apnea, of ≥ 30 % for ≥ 10 s a hypopnea
+   (AASM Manual for the Scoring of Sleep and Associated Events v2.6, respiratory rules
+   1A and 1B). The excursion is the in-band power above the noise floor, so a fall into
+   the noise reads as a drop of nearly 100 % only where the baseline stood far above it.
+2. **Against the detection limit.** Without such a baseline, breathing is called absent
+   only where the weakest normal breathing would have stood ``detect_snr`` noise floors
+   above the noise (``detectability``: the subject's scale in pixels per metre, from the
+   torso keypoints, times ``min_excursion_mm``) and, for two windows in a row, three
+   quarters of the chest stay within the noise in every measure; where it would not, the
+   verdict is ``unknown`` (``below_detection_limit``, or ``no_scale`` without keypoints).
+3. **A window gives a rate** when the SQI accepts it and breathing is not absent in it
+   (``apnea``, ``apnea_onset``, ``breathing_resumed``, ``breathing_absent``).
 
-Windows in which breathing stops or restarts for at least ``transition_fraction`` of
-their length give no rate (reasons ``apnea_onset``, ``apnea``, ``breathing_resumed``);
-hypopneas keep their rate, except where the baseline stands too close to the floor
-(``snr_detect``) to tell them from an apnea: a window below half the baseline excursion
-there gives no rate (``reduced_excursion``). Without a baseline, a window at the noise
-floor gives none either (``breathing_absent``, or ``noise_floor`` for the first one,
-whose verdict waits for the next window), nor, whatever the subject's size, does a
-window whose strongest chest blocks carry less in-band power than one noise floor
-checked against blocks away from the subject (``noise_floor``): a periodicity the SQI
-finds within the noise is not a rate.
+The numbers behind each threshold: 4–12 mm of chest-wall excursion in quiet breathing
+(Droitcour et al., IEEE Trans. MTT 52(3), 2004), of which a camera facing the chest sees
+the part across its view, hence ``min_excursion_mm`` = 1 mm, a quarter of the low end;
+``detect_snr`` = 4: a block's in-band power over a 15 s window has ν ≈ 2·B·T ≈ 13
+degrees of freedom in the 8–35 BPM band, so noise alone exceeds 2.7 floors once in a
+thousand windows, while breathing at 4 floors above the noise reads about 5;
+``snr_absent`` = 1.5: three quarters of 64 noise-only blocks stay below 1.5 floors (the
+upper quartile of χ²₁₃/13 is 1.23).
+
+The excursion of a block is its in-band power above the **noise floor** measured in the
+same window (``measure_amplitude``). The rule is causal: each sample of the smoothed
+excursion is examined once, a few seconds after it was recorded, so live and offline
+runs give the same events.
 """
 
 from __future__ import annotations
@@ -247,19 +246,97 @@ class Event:
 
 
 @dataclass(frozen=True, slots=True)
+class Detectability:
+    """How strong the weakest normal breathing would read in one measure of a window.
+
+    ``expected`` is its in-band RMS in the signal's units and ``floor`` the noise RMS,
+    both the median over the blocks where breathing would show best; ``snr`` their
+    power ratio, ``detectable`` whether it reaches ``detect_snr`` (module docstring).
+    """
+
+    expected: float
+    floor: float
+    snr: float
+    detectable: bool
+
+
+def detectability(
+    amp: Amplitude,
+    sensitivity: np.ndarray | None,
+    px_per_m: float | None,
+    cfg: BreathingConfig,
+    k: int,
+) -> Detectability | None:
+    """The detection limit of one measure: could the weakest normal breathing be seen?
+
+    A chest rising by ``min_excursion_mm`` moves a block by d = px_per_m × mm / 1000
+    pixels; a block that responds ``sensitivity`` signal units per pixel shows a
+    sinusoid of peak-to-peak s·d, in-band power (s·d)²/8. Over the ``k`` blocks where that
+    stands highest above their own noise floor (blocks without a floor measure nothing),
+    the median ratio is compared with ``detect_snr``. None without a scale or a
+    sensitivity (a fixed ROI, the motion map): nothing can be said.
+
+    Examples
+    --------
+    One block with a 1 px/mm scale and white noise of RMS 0.1 px: 1 mm reads 12.5 floors.
+
+    >>> from rrmon.config import BreathingConfig
+    >>> amp = Amplitude(np.array([0.01]), np.array([0.01]), np.zeros(1), np.zeros((1, 1)),
+    ...                 np.zeros((1, 1)))
+    >>> d = detectability(amp, np.ones(1), 1000.0, BreathingConfig(), k=10)
+    >>> round(d.snr, 1), d.detectable
+    (12.5, True)
+    >>> detectability(amp, np.ones(1), 100.0, BreathingConfig(), k=10).detectable
+    False
+    """
+    if px_per_m is None or sensitivity is None:
+        return None
+    d_px = px_per_m * cfg.min_excursion_mm / 1000.0
+    power = (np.asarray(sensitivity, dtype=float) * d_px) ** 2 / 8.0
+    ok = np.isfinite(amp.floor) & (amp.floor > 1e-20) & np.isfinite(power)
+    if not ok.any():
+        return Detectability(0.0, 0.0, 0.0, False)
+    ratio = power[ok] / amp.floor[ok]
+    best = np.argsort(-ratio, kind="stable")[: min(k, ratio.size)]
+    snr = float(np.median(ratio[best]))
+    return Detectability(
+        expected=float(np.sqrt(np.median(power[ok][best]))),
+        floor=float(np.sqrt(np.median(amp.floor[ok][best]))),
+        snr=snr,
+        detectable=snr >= cfg.detect_snr,
+    )
+
+
+def signal_to_noise(amp: Amplitude, k: int) -> float:
+    """In-band power over noise floor of the ``k`` blocks where it stands highest (median).
+
+    What a window's choice of measure compares (``rrmon.window.choose_measure``): each
+    measure against its own floor, so units and gains cancel. Blocks without a floor
+    (a displacement without texture) measure nothing and are left out.
+    """
+    ok = np.isfinite(amp.floor) & (amp.floor > 1e-20)
+    if not ok.any():
+        return 0.0
+    ratio = amp.power[ok] / amp.floor[ok]
+    return float(np.median(np.sort(ratio)[::-1][: min(k, ratio.size)]))
+
+
+@dataclass(frozen=True, slots=True)
 class BreathingState:
     """What the breathing rule carries from one window to the next (state in, state out).
 
-    ``baseline`` holds the per-block excess power of recent stable accepted windows and
-    ``snr_baseline`` their median power over floor; ``done_s`` is the last sample time
-    the event rule has examined; ``low_since`` / ``half_since`` / ``deep_since`` start the
-    current run below the hypopnea level / half the baseline / the apnea level and
-    ``min_ratio`` is the run's lowest ratio; ``high_since`` starts a run back above the
-    resumption level during an event; ``event`` is the ongoing event, if any;
-    ``floor_windows`` counts the windows in a row at the noise floor without a baseline.
+    ``baseline`` holds, per measure, the per-block excess power of recent windows that
+    measure plainly saw breathing in (accepted, ``detect_snr`` floors above the noise),
+    and ``snr_baseline`` the last such window's power over floor; ``done_s`` is the
+    last sample time the event rule has examined;
+    ``low_since`` / ``half_since`` / ``deep_since`` start the current run below the
+    hypopnea level / half the baseline / the apnea level and ``min_ratio`` is the run's
+    lowest ratio; ``high_since`` starts a run back above the resumption level during an
+    event; ``event`` is the ongoing event, if any; ``floor_windows`` counts the windows
+    in a row at the noise floor without a baseline, where breathing would have shown.
     """
 
-    baseline: tuple[np.ndarray, ...] = ()
+    baseline: tuple[tuple[str, tuple[np.ndarray, ...]], ...] = ()
     snr_baseline: float = 0.0
     done_s: float = -np.inf
     low_since: float | None = None
@@ -270,85 +347,82 @@ class BreathingState:
     high_since: float | None = None
     event: Event | None = None
     events_seen: int = 0
-    floor_windows: int = 0  # consecutive windows at the noise floor without a baseline
+    floor_windows: int = 0
+
+    def baseline_of(self, measure: str) -> tuple[np.ndarray, ...]:
+        """The baseline windows' per-block excess power in ``measure``."""
+        return dict(self.baseline).get(measure, ())
 
 
 @dataclass(frozen=True, slots=True)
 class BreathingCheck:
-    """One window's breathing verdict, its numbers and the events it changed."""
+    """One window's breathing verdict, its numbers and the events it changed.
+
+    ``reason`` is a reason to give no rate (or None); ``note`` why the verdict is
+    ``unknown`` where the window keeps its rate (``below_detection_limit``, ``no_scale``).
+    """
 
     state: str  # PRESENT | ABSENT | UNKNOWN
-    reason: Reason | None  # a reason to give no rate, or None
+    reason: Reason | None
     amplitude: float  # √ median excess power of the reference blocks, signal units
     noise_floor: float  # √ median noise floor of the same blocks
-    ratio: float | None  # amplitude over the baseline's; None without a usable baseline
+    ratio: float | None  # amplitude over the baseline's; None without a baseline
     snr: float  # median in-band power over floor of the reference blocks
     events: tuple[Event, ...] = ()  # events confirmed, deepened or ended in this window
+    note: Reason | None = None
 
 
-def reference_blocks(state: BreathingState, amp: Amplitude, k: int) -> np.ndarray:
+def reference_blocks(baseline: tuple[np.ndarray, ...], amp: Amplitude, k: int) -> np.ndarray:
     """The blocks the amplitude is read from: the baseline's strongest, else this window's."""
-    score = np.median(np.stack(state.baseline), axis=0) if state.baseline else amp.excess
+    score = np.median(np.stack(baseline), axis=0) if baseline else amp.excess
     return np.argsort(-score, kind="stable")[: min(k, score.size)]
 
 
 def check_breathing(
-    amp: Amplitude,
+    amps: dict[str, Amplitude],
+    measure: str,
     state: BreathingState,
     cfg: BreathingConfig,
     *,
     k: int,
-    accepted: bool,
+    accepted: dict[str, bool],
     settle_s: float,
     baseline_windows: int,
-    resolvable: bool = True,
+    limits: dict[str, Detectability | None],
 ) -> tuple[BreathingCheck, BreathingState]:
-    """Judge one window's breathing against the baseline, or the noise floor without one.
+    """Judge one window's breathing (the module docstring's three sentences).
 
-    ``accepted`` is the SQI's decision (paper §III-D); ``k`` the number of reference
-    blocks (the paper's top-k); ``settle_s`` how far behind the window's end the event
-    rule examines samples (the smoothed envelope needs that much of the future);
-    ``baseline_windows`` how many accepted windows make the baseline; ``resolvable``
-    whether the subject is large enough in the image for a still chest to mean "not
-    breathing" rather than "too small to see" (``min_roi_px``). Returns the window's
-    check and the state for the next window.
-
-    The excursion ratio of a sample is 0 where the smoothed in-band power is within
-    ``floor_ratio`` of the noise floor: a 90 % drop and a drop into the noise are the
-    same to a camera that cannot resolve the last tenth.
+    ``amps`` holds the window's amplitude in every measure taken and ``accepted`` each
+    measure's SQI decision (paper §III-D); ``measure`` is the one the window's rate comes
+    from; ``limits`` each measure's ``detectability``. Each measure keeps its own
+    baseline, joined only by windows that measure plainly saw breathing in; the drop is
+    the largest any measure with a baseline shows (breathing that one measure saw
+    plainly and no longer sees has stopped, whatever drift another measure keeps).
+    ``k`` is the number of reference blocks (the paper's top-k); ``settle_s`` how far
+    behind the window's end the event rule examines samples (the smoothed envelope needs
+    that much of the future); ``baseline_windows`` how many windows make a baseline.
+    Returns the check and the state for the next window.
     """
-    ref = reference_blocks(state, amp, k)
+    amp = amps[measure]
+    ref = reference_blocks(state.baseline_of(measure), amp, k)
     floor = np.maximum(amp.floor[ref], 1e-30)
     snr = float(np.median(amp.power[ref] / floor))
-    ratio = None
-    ratio_t: np.ndarray | None = None
-    reduced = False
-    quiet = not state.baseline and resolvable and _at_floor(amp, cfg)
-    if state.baseline:
-        base = np.maximum(np.median(np.stack(state.baseline), axis=0)[ref], 1e-30)
-        env = amp.envelope[:, ref]
-        ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
-        noise = np.median(env / floor, axis=1) <= cfg.floor_ratio
-        ratio_t[noise] = 0.0
-        # a drop is measurable only where the baseline stands well above today's floor;
-        # elsewhere only a return towards the baseline can be read (NaN: cannot tell),
-        # and a fall into the noise where the floor lies below half the baseline
-        window_ratio = float(np.sqrt(np.median(amp.excess[ref] / base)))
-        base_snr = float(np.median(base / floor))
-        if base_snr >= cfg.snr_detect:
-            ratio = window_ratio
-        else:
-            unreadable = ratio_t <= cfg.resume_ratio
-            if base_snr >= cfg.floor_ratio / cfg.resume_ratio**2:
-                unreadable &= ~noise
-            ratio_t[unreadable] = np.nan
-            reduced = window_ratio < cfg.resume_ratio
-    elif quiet and state.floor_windows and (not accepted or state.event is not None):
-        # no breathing seen, none now: absent from the start (periodic noise at the floor
-        # that the SQI accepts does not end the absence)
-        ratio_t = np.zeros(amp.t.size)
-    elif state.event is not None and accepted and not quiet:
-        ratio_t = np.ones(amp.t.size)  # breathing where the floor alone was: it resumed
+    ratio, ratio_t, note = None, None, None
+    seen = [lim for lim in limits.values() if lim is not None]
+    visible = any(lim.detectable for lim in seen)
+    quiet = False
+    drops = [_drop(amps[m], state.baseline_of(m), k) for m in amps if state.baseline_of(m)]
+    if drops:
+        ratio_t = np.min(np.stack([d[0] for d in drops]), axis=0)
+        ratio = min(d[1] for d in drops)
+    else:
+        quiet = visible and all(_at_floor(a, cfg) for a in amps.values())
+        if quiet and (state.floor_windows or state.event is not None):
+            ratio_t = np.zeros(amp.t.size)  # breathing would show, and none does
+        elif state.event is not None and accepted[measure]:
+            ratio_t = np.ones(amp.t.size)  # breathing where the floor alone was: it resumed
+        if not visible:
+            note = Reason.BELOW_DETECTION_LIMIT if seen else Reason.NO_SCALE
     if quiet and not state.floor_windows and state.event is None:
         # one window at the floor is not yet an absence (a slow breath can look like
         # that): its samples wait for the next window's verdict
@@ -356,32 +430,19 @@ def check_breathing(
     else:
         new, events = _advance(state, amp.t, ratio_t, cfg, amp.t[-1] - settle_s)
     new = replace(new, floor_windows=new.floor_windows + 1 if quiet else 0)
-    verdict, reason = _verdict(state, new, ratio_t, cfg, accepted)
-    if reduced and reason is None:
-        # less than half the baseline excursion, against a baseline too close to the
-        # floor to tell an apnea from a hypopnea: not called an apnea, but no rate either
-        # (a rate for someone who may not be breathing is the dangerous error)
-        verdict, reason = UNKNOWN, Reason.REDUCED
-    elif (quiet or (amp.calibrated and snr < 1.0)) and reason is None:
-        # whatever periodicity the SQI found lies within the noise: without a baseline,
-        # 3/4 of the chest at the floor (no verdict before the next window says whether
-        # it is an absence); or, whatever the subject's size, the strongest chest blocks
-        # below one floor that blocks away from the subject vouch for (noise alone puts
-        # the strongest of them above it: what the SQI saw is the scene's, not the chest's)
-        verdict, reason = UNKNOWN, Reason.NOISE_FLOOR
-    ongoing = new.event is not None
-    if (
-        accepted
-        and reason is None
-        and not ongoing
-        and (ratio is None or ratio > cfg.hypopnea_ratio)
-        and snr > 1.0
-    ):
-        # a stable breathing window, with an excursion above the floor to compare
-        # against, joins the pre-event baseline
-        new = replace(
-            new, baseline=(*new.baseline, amp.excess)[-baseline_windows:], snr_baseline=snr
-        )
+    verdict, reason = _verdict(state, new, ratio_t, cfg, accepted[measure])
+    if verdict != UNKNOWN or reason is not None:
+        note = None
+    if reason is None and new.event is None:
+        # a measure that plainly saw breathing joins its own pre-event baseline
+        joined = {m: new.baseline_of(m) for m in amps}
+        plain = {m: signal_to_noise(a, k) for m, a in amps.items() if accepted[m]}
+        plain = {m: v for m, v in plain.items() if v >= cfg.detect_snr}
+        for m in plain:
+            joined[m] = (*joined[m], amps[m].excess)[-baseline_windows:]
+        if plain:
+            baseline = tuple((m, b) for m, b in joined.items() if b)
+            new = replace(new, baseline=baseline, snr_baseline=max(plain.values()))
     check = BreathingCheck(
         state=verdict,
         reason=reason,
@@ -390,8 +451,22 @@ def check_breathing(
         ratio=ratio,
         snr=snr,
         events=events,
+        note=note,
     )
     return check, new
+
+
+def _drop(amp: Amplitude, baseline: tuple[np.ndarray, ...], k: int) -> tuple[np.ndarray, float]:
+    """Excursion over the baseline's: per sample (smoothed envelope) and for the window.
+
+    Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
+    power), median over the blocks; the excess is the power above the noise floor.
+    """
+    ref = reference_blocks(baseline, amp, k)
+    base = np.maximum(np.median(np.stack(baseline), axis=0)[ref], 1e-30)
+    env = amp.envelope[:, ref]
+    ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
+    return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base)))
 
 
 def _at_floor(amp: Amplitude, cfg: BreathingConfig) -> bool:
@@ -399,8 +474,7 @@ def _at_floor(amp: Amplitude, cfg: BreathingConfig) -> bool:
     power stays below ``snr_absent`` noise floors.
 
     All blocks, not the strongest few: the strongest of 64 noisy blocks stand above the
-    floor by chance, and more so in a noisier measure, while breathing raises a quarter
-    of the chest at least.
+    floor by chance, while breathing raises a quarter of the chest at least.
     """
     return float(np.quantile(amp.power / np.maximum(amp.floor, 1e-30), 0.75)) < cfg.snr_absent
 
@@ -413,7 +487,7 @@ def _verdict(
     accepted: bool,
 ) -> tuple[str, Reason | None]:
     """A window's breathing state and the reason it gives no rate, if any."""
-    if ratio_t is None or np.isnan(ratio_t).mean() > 0.5:
+    if ratio_t is None:
         return (PRESENT if accepted else UNKNOWN), None
     low = ratio_t <= cfg.apnea_ratio
     frac = float(np.mean(low))
@@ -480,9 +554,6 @@ def _advance(
     kind = "breathing" if s.baseline else NOISE_FLOOR
     for ti, r in zip(t[new_samples], ratio_t[new_samples], strict=True):
         ti, r = float(ti), float(r)
-        if np.isnan(r):  # cannot tell: no run starts or goes on, an event stays as it is
-            s = replace(s, low_since=None, half_since=None, deep_since=None, high_since=None)
-            continue
         if s.event is None:
             if r > cfg.hypopnea_ratio:
                 s = replace(s, low_since=None, half_since=None, deep_since=None, min_ratio=1.0)

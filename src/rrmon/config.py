@@ -71,19 +71,6 @@ class Selection(_Strict):
         return self
 
 
-# What the block signals measure, per modality, chosen by measurement (the paper's method
-# is intensity everywhere; `python benchmarks/accuracy.py --measures`, protocol videos,
-# standing and seated, 2–8 m: per-window MAE intensity → motion RGB 0.77 → 0.32 BPM, hold
-# rejection 30 → 60 %; thermal 2.09 → 1.23 BPM; NIR 1.36 → 1.82 (intensity kept);
-# low-light 0.92 → 0.82 with fewer windows accepted (no clear gain: intensity kept).
-MEASURE: dict[Modality, str] = {
-    Modality.RGB: "motion",
-    Modality.NIR: "intensity",
-    Modality.THERMAL: "motion",
-    Modality.LOWLIGHT: "intensity",
-}
-
-
 def _complete_modalities(given: dict[Modality, Any], defaults: dict[Modality, Any]) -> None:
     """A user's file may name some modalities; the others keep their defaults."""
     given.update({m: v for m, v in defaults.items() if m not in given})
@@ -113,10 +100,11 @@ class SignalConfig(_Strict):
         default="energy",
         description="top-k by band-passed energy (paper Eq. (1)) or by periodicity",
     )
-    measure: dict[Modality, Literal["intensity", "motion"]] = Field(
-        default_factory=lambda: dict(MEASURE),
-        description="per modality: intensity = the paper's block means; motion = "
-        "each block's vertical displacement (rrmon.extract.block_flow)",
+    measure: Literal["auto", "intensity", "motion"] = Field(
+        default="auto",
+        description="intensity = the paper's block means; motion = each block's vertical "
+        "displacement (rrmon.extract.block_flow); auto = both measured, each window uses "
+        "the one standing highest above its own noise floor (rrmon.window.choose_measure)",
     )
     background_components: int = Field(
         default=0,
@@ -127,11 +115,6 @@ class SignalConfig(_Strict):
     background_margin: float = Field(
         default=0.15, ge=0.0, le=2.0, description="person box growth before background"
     )
-
-    @model_validator(mode="after")
-    def _every_modality(self) -> SignalConfig:
-        _complete_modalities(self.measure, MEASURE)
-        return self
 
     @model_validator(mode="after")
     def _band(self) -> SignalConfig:
@@ -206,23 +189,24 @@ class BreathingConfig(_Strict):
         default=120.0, gt=0.0, le=3600.0, description="AASM pre-event baseline: last 2 min"
     )
     smooth_s: float = Field(default=4.0, gt=0.0, le=30.0, description="envelope smoothing")
-    floor_ratio: float = Field(
-        default=2.0,
-        ge=1.0,
-        le=100.0,
-        description="in-band power below this many noise floors is no excursion at all",
-    )
     snr_absent: float = Field(
         default=1.5,
         ge=0.1,
         le=1000.0,
         description="without a baseline: 3/4 of the chest blocks' power / floor below this: absent",
     )
-    snr_detect: float = Field(
-        default=20.0, ge=1.0, le=10_000.0, description="baseline / floor needed to judge a drop"
+    min_excursion_mm: float = Field(
+        default=1.0,
+        gt=0.0,
+        le=50.0,
+        description="the weakest normal breathing, as chest displacement in the image plane "
+        "(rrmon.breathing.detectability): a quarter of the 4 mm low end of chest excursion",
     )
-    min_roi_px: int = Field(
-        default=40, ge=1, le=10_000, description="smaller ROI side needed to call absence"
+    detect_snr: float = Field(
+        default=4.0,
+        ge=1.0,
+        le=1000.0,
+        description="in-band power over the noise floor at which breathing is plainly seen",
     )
     transition_fraction: float = Field(
         default=0.5, gt=0.0, le=1.0, description="share of a window without breathing: no rate"

@@ -29,7 +29,7 @@ import numpy as np
 
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile
-from rrmon.extract import channel_for
+from rrmon.extract import MEASURES, channel_for
 from rrmon.frames import Box, Frame
 from rrmon.pose import PoseEstimator
 from rrmon.pose.tracker import Subject, Tracker
@@ -124,7 +124,7 @@ class Engine:
             fixed_roi,
             self.timer,
             self._warn,
-            motion=profile.signal.measure[modality] == "motion",
+            measures=MEASURES[profile.signal.measure],
             average_s=profile.pose.average_s[modality],
         )
         self.clock = Clock(profile.window.max_gap_s)
@@ -254,16 +254,14 @@ class Engine:
         if reason is not None:
             w = WindowResult.rejected(k, start, end, reason, fps)
             return replace(w, person_id=subject.track_id)
-        x = np.asarray(series.x)
         w, series.history = analyse_window(
             t,
-            x[:, : subject.n_chest],
+            subject.signals(np.asarray(series.x)),
             start=start,
             end=end,
             method=self.method,
             history=series.history,
-            reference=subject.reference(x),
-            roi_px=subject.roi_px,
+            px_per_m=subject.px_per_m,
             index=k,
             whole_trace=series.analysed == 0,
         )

@@ -16,6 +16,24 @@ import numpy as np
 from rrmon.config import Modality, SignalConfig
 from rrmon.frames import Box, Channel, Frame
 
+INTENSITY, MOTION = "intensity", "motion"  # what a block signal measures (signal.measure)
+MEASURES = {"auto": (INTENSITY, MOTION), INTENSITY: (INTENSITY,), MOTION: (MOTION,)}
+
+
+@dataclass(frozen=True, slots=True)
+class BlockSignals:
+    """One measure's sample rows of a subject: what a window is analysed from.
+
+    ``chest`` (n, c) the chest blocks' signals; ``background`` (n, m) those of blocks away
+    from the subject, or None where too few are; ``sensitivity`` (c,) each chest block's
+    response to a one-pixel vertical shift of the image, in the measure's units (1 for a
+    displacement; the block's mean vertical gradient for intensity), or None unknown.
+    """
+
+    chest: np.ndarray
+    background: np.ndarray | None = None
+    sensitivity: np.ndarray | None = None
+
 
 def channel_for(modality: Modality) -> Channel:
     """Green for RGB, mean intensity otherwise (paper §III-C)."""
@@ -149,6 +167,21 @@ def background_grid(
 def sample_frame(frame: Frame, grid: BlockGrid, channel: Channel) -> np.ndarray:
     """One sample row of the block signals: each block's mean, one vectorised gather."""
     return frame.block_means(channel, grid.rows, grid.cols)
+
+
+def shift_sensitivity(frame: Frame, grid: BlockGrid, channel: Channel) -> np.ndarray:
+    """Each block's change of mean ``channel`` per pixel of downward image shift (n,).
+
+    A shift of the image content by dy changes a block's mean by −dy × its mean vertical
+    gradient (to first order): the central difference of the block means one pixel above
+    and below, from the same frame. Its magnitude converts an expected chest displacement
+    into the intensity signal's units (``rrmon.breathing.detectability``); a block without
+    vertical texture gives about zero, and breathing shows there only through shading.
+    """
+    h = grid.shape[0]
+    up = frame.block_means(channel, np.clip(grid.rows - 1, 0, h - 1), grid.cols)
+    down = frame.block_means(channel, np.clip(grid.rows + 1, 0, h - 1), grid.cols)
+    return np.abs(0.5 * (down - up))
 
 
 def block_flow(prev: np.ndarray, cur: np.ndarray) -> np.ndarray:

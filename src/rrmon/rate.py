@@ -171,3 +171,50 @@ def cross_window_check(
             ):
                 return 60.0 * sub, label
     return rr_bpm, ""
+
+
+SLOWEST_BPM = 3.0  # below this a window's 25 s hold too few cycles to show a peak
+
+
+def below_band(
+    raw: np.ndarray, fs: float, rr_bpm: float, band_bpm: tuple[float, float], nfft: int
+) -> bool:
+    """Whether the window's in-band rate is the harmonic of breathing below the band.
+
+    ``raw`` (n, k) are the retained blocks' signals before the band-pass, the window with
+    its history. Breathing at 5–7 BPM puts its second (or third) harmonic inside 8–35 BPM,
+    where it passes for the rate; the subharmonic tests of §III-E cannot correct to a
+    rate outside the band. Here the unfiltered spectrum (linear trend removed, Hann,
+    z-normalised blocks averaged) is read at rr/2 and rr/3 below the band's low edge: a
+    local maximum there, within half a frequency bin, at least as strong as the rate
+    itself, is the fundamental (a breathing waveform's harmonics are weaker than it).
+
+    Examples
+    --------
+    Breathing at 6 BPM with a second harmonic; a window sees 12 BPM in the band:
+
+    >>> t = np.arange(0, 25, 0.1)
+    >>> x = np.sin(2 * np.pi * 0.1 * t) + 0.3 * np.sin(2 * np.pi * 0.2 * t)
+    >>> below_band(x[:, None], 10.0, 12.0, (8, 35), 2048)
+    True
+    >>> below_band(np.sin(2 * np.pi * 0.2 * t)[:, None], 10.0, 12.0, (8, 35), 2048)
+    False
+    """
+    n = raw.shape[0]
+    nfft = max(nfft, n)
+    z = znorm(signal.detrend(raw, axis=0))
+    power = (np.abs(np.fft.rfft(z * np.hanning(n)[:, None], n=nfft, axis=0)) ** 2).mean(axis=1)
+    f = np.fft.rfftfreq(nfft, d=1.0 / fs)
+    half_bin = 0.5 * fs / n
+    peaks, _ = signal.find_peaks(power)
+
+    def peak_near(hz: float) -> float:
+        near = peaks[np.abs(f[peaks] - hz) <= half_bin]
+        return float(power[near].max()) if near.size else 0.0
+
+    at_rate = max(peak_near(rr_bpm / 60.0), float(np.interp(rr_bpm / 60.0, f, power)))
+    for k in (2, 3):
+        sub = rr_bpm / k
+        if SLOWEST_BPM <= sub < band_bpm[0] and peak_near(sub / 60.0) >= at_rate:
+            return True
+    return False

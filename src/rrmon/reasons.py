@@ -31,5 +31,7 @@ class Reason(StrEnum):
     APNEA_ONSET = "apnea_onset"  # breathing stopped partway through the window
     BREATHING_RESUMED = "breathing_resumed"  # breathing restarted partway through
     BREATHING_ABSENT = "breathing_absent"  # at the noise floor, never seen breathing
-    NOISE_FLOOR = "noise_floor"  # the chest's in-band power at the noise floor: no rate
-    REDUCED = "reduced_excursion"  # below half the baseline, which cannot resolve an apnea
+    BELOW_BAND = "below_band"  # breathing slower than the band: its harmonic is no rate
+    # why a verdict is "unknown" while the window keeps its rate (windows[].breathing_note)
+    BELOW_DETECTION_LIMIT = "below_detection_limit"  # the weakest breathing would not show
+    NO_SCALE = "no_scale"  # no keypoints give the subject's size: nothing to compare with

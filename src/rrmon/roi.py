@@ -40,6 +40,12 @@ MIN_ASPECT = 0.15  # below this length/width ratio the torso is seen end-on
 # Chest depth (≈0.23 m, front to back) over shoulder→hip length (≈0.5 m) for an adult:
 # how thick a torso seen edge-on is, as a share of its other side.
 TORSO_DEPTH_RATIO = 0.5
+# Adult scale for pixels per metre (the detectability of breathing, rrmon.breathing):
+# biacromial (shoulder) breadth ≈ 0.40 m and shoulder→hip ≈ 0.50 m (ANSUR II, 2012,
+# US Army anthropometric survey, means of women and men rounded). Foreshortening only
+# shortens either, so the larger of the two scales they give is the better one.
+SHOULDER_WIDTH_M = 0.40
+TORSO_LENGTH_M = 0.50
 MIN_TORSO_PX = 4.0  # keypoints spanning less than this are one point
 MIN_TORSO_SHARE = 0.08  # ... or less than this share of the person box's longer side
 
@@ -51,6 +57,7 @@ class ChestRoi:
     box: Box
     keypoints_used: tuple[str, ...]
     method: str
+    px_per_m: float | None = None  # the subject's scale, from measured keypoint spans
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,6 +167,9 @@ def chest_roi(person: Person, shape: tuple[int, int], cfg: PoseConfig) -> ChestR
     s_mid = (s_l + s_r) / 2
     axis = h_mid - s_mid
     width, length = float(np.linalg.norm(s_r - s_l)), float(np.linalg.norm(axis))
+    scales = [width / SHOULDER_WIDTH_M] if ls is not None and rs is not None else []
+    if lh is not None or rh is not None:
+        scales.append(length / TORSO_LENGTH_M)
     span = max(width, length)
     x0b, y0b, x1b, y1b = person.box
     if span < MIN_TORSO_PX or span < MIN_TORSO_SHARE * max(x1b - x0b, y1b - y0b):
@@ -195,7 +205,8 @@ def chest_roi(person: Person, shape: tuple[int, int], cfg: PoseConfig) -> ChestR
     y0, y1 = int(np.clip(y0, 0, h)), int(np.clip(y1, 0, h))
     if x1 - x0 < 2 or y1 - y0 < 2:
         return RoiFailure("keypoint_alignment", "chest region falls outside the image")
-    return ChestRoi(box=(x0, y0, x1, y1), keypoints_used=used, method=method)
+    scale = max(scales) if scales else None
+    return ChestRoi(box=(x0, y0, x1, y1), keypoints_used=used, method=method, px_per_m=scale)
 
 
 FixedRoi = tuple[float, float, float, float]  # x0, y0, x1, y1: pixels, or fractions ≤ 1

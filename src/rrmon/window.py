@@ -18,7 +18,7 @@ benchmarks. ``WindowMethod`` holds every setting, built once from the profile.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,10 +28,12 @@ from rrmon.breathing import (
     BreathingState,
     Event,
     check_breathing,
+    detectability,
     measure_amplitude,
     reference_blocks,
 )
 from rrmon.config import BreathingConfig, Modality, Profile, Thresholds
+from rrmon.extract import INTENSITY, MOTION, BlockSignals
 from rrmon.filtering import (
     bandpass,
     remove_common,
@@ -40,7 +42,7 @@ from rrmon.filtering import (
     top_k_by_periodicity,
 )
 from rrmon.jsonfmt import rounded
-from rrmon.rate import cross_window_check, window_rate
+from rrmon.rate import below_band, cross_window_check, window_rate
 from rrmon.reasons import Reason
 from rrmon.sqi import SqiResult, assess_window
 
@@ -157,11 +159,15 @@ class WindowResult:
     harmonic_correction: str
     reason: str
     fps: float
+    measure: str = ""
     breathing: str = UNKNOWN
+    breathing_note: str | None = None
     amplitude: float | None = None
     noise_floor: float | None = None
     amplitude_ratio: float | None = None
     snr: float | None = None
+    expected_excursion: float | None = None
+    expected_snr: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -192,11 +198,15 @@ class WindowResult:
             "harmonic_correction": self.harmonic_correction or None,
             "reason": str(self.reason) if self.reason else None,
             "fps": rounded(self.fps, 2),
+            "measure": self.measure or None,
             "breathing": self.breathing,
+            "breathing_note": str(self.breathing_note) if self.breathing_note else None,
             "amplitude": _sig(self.amplitude),
             "noise_floor": _sig(self.noise_floor),
             "amplitude_ratio": rounded(self.amplitude_ratio, 4),
             "snr": _sig(self.snr),
+            "expected_excursion": _sig(self.expected_excursion),
+            "expected_snr": _sig(self.expected_snr),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
@@ -240,16 +250,47 @@ def sample_gate(t: np.ndarray, start: float, end: float, method: WindowMethod):
     return fps, None
 
 
+def choose_measure(verdicts: Mapping[str, Verdict]) -> str:
+    """The measure a window's rate comes from, decided inside the window from its data.
+
+    The SQI (paper §III-D) judges each measure's own signals, so units and gains cancel;
+    of the measures it accepts, the chest's displacement (``motion``) comes first, for
+    breathing is a displacement, while intensity is a proxy for it through texture and
+    shading that postural sway (edges moving sideways) and light changes drive as well;
+    intensity serves where displacement is not accepted (a plain garment, whose breathing
+    shows only in shading, or a rolled camera). No per-modality default is involved.
+    Without an accepted measure, the one with the highest SQI is reported. In-band power
+    over a white noise floor is no guide: slow drift earns as much of it as breathing.
+
+    Examples
+    --------
+    >>> from rrmon.sqi import SqiResult
+    >>> q = lambda sqi: SqiResult(sqi, 0.2, 10.0, 0.5, 1.0, 0.25, sqi > 0.5, None)
+    >>> v = lambda sqi: Verdict(q(sqi), sqi > 0.5, 15.0 if sqi > 0.5 else None, "", None)
+    >>> choose_measure({"intensity": v(0.8), "motion": v(0.6)})
+    'motion'
+    >>> choose_measure({"intensity": v(0.8), "motion": v(0.3)})
+    'intensity'
+    """
+    return max(
+        verdicts,
+        key=lambda m: (
+            verdicts[m].accepted,
+            verdicts[m].accepted and m == MOTION,
+            verdicts[m].quality.sqi,
+        ),
+    )
+
+
 def analyse_window(
     t: np.ndarray,
-    x: np.ndarray,
+    x: np.ndarray | BlockSignals | Mapping[str, BlockSignals],
     *,
     start: float,
     end: float,
     method: WindowMethod,
     history: WindowHistory = WindowHistory(),
-    reference: np.ndarray | None = None,
-    roi_px: int | None = None,
+    px_per_m: float | None = None,
     index: int = 0,
     whole_trace: bool = True,
 ) -> tuple[WindowResult, WindowHistory]:
@@ -259,16 +300,18 @@ def analyse_window(
     ----------
     t : (n,) increasing sample times in seconds, covering ``[start - history_s, end]``
         (earlier samples are ignored).
-    x : (n, c) block signals of the chest, one column per grid block (paper §III-C).
+    x : the block signals of the chest (paper §III-C), one column per grid block: an
+        (n, c) array of intensities, or ``BlockSignals`` per measure (``intensity``,
+        ``motion``), each with the blocks away from the subject (their leading common
+        modes are removed from the chest with ``signal.background_components``, and they
+        calibrate the noise floor) and the blocks' sensitivity to a shift. With several,
+        the window uses the one standing highest above its noise (``choose_measure``).
     start, end : the window's bounds in seconds.
     method : the settings, ``WindowMethod.from_profile``.
     history : what the windows before left (``WindowHistory``); a fresh one for the first.
-    reference : (n, m) block signals away from the subject: their leading common modes are
-        removed from the chest (``signal.background_components``) and their in-band power
-        is a noise floor for the breathing amplitude; None without such blocks.
-    roi_px : the smaller side of the chest ROI in pixels, or None when unknown: a subject
-        smaller than ``breathing.min_roi_px`` is never called "not breathing" without a
-        baseline, only "unknown".
+    px_per_m : the subject's scale (``rrmon.roi.ChestRoi.px_per_m``), or None unknown:
+        breathing is called absent without a baseline only where it would have shown
+        (``rrmon.breathing.detectability``).
     index : the window's number, carried into the result.
     whole_trace : keep the whole window in the figure trace (the first window of a
         run), or only its newest step.
@@ -291,51 +334,74 @@ def analyse_window(
     fps, reason = sample_gate(t, start, end, method)
     if reason is not None:
         return WindowResult.rejected(index, start, end, reason, fps), history
+    if isinstance(x, np.ndarray):
+        x = BlockSignals(x)
+    signals = {INTENSITY: x} if isinstance(x, BlockSignals) else dict(x)
     seg = (t >= start - method.history_s - _EPS) & (t <= end + _EPS)
     ts = t[seg]
     t_first = end - (ts[-1] - ts[0])
-    grid_t, xu = resample_uniform(ts, x[seg], fps, t_first, end)
     n_win = int(round(method.window_s * fps)) + 1
-    filt = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
+    raw, back, amps = {}, {}, {}
+    for name, s in signals.items():
+        grid_t, raw[name] = resample_uniform(ts, s.chest[seg], fps, t_first, end)
+        back[name] = None
+        if s.background is not None:
+            back[name] = resample_uniform(ts, s.background[seg], fps, t_first, end)[1]
+        amps[name] = measure_amplitude(
+            grid_t[-n_win:],
+            raw[name],
+            fps,
+            method.band_bpm,
+            order=method.filter_order,
+            smooth_s=method.breathing.smooth_s,
+            background=back[name],
+        )
     grid_t = grid_t[-n_win:]
-    ru = None
-    if reference is not None:
-        _, ru = resample_uniform(ts, reference[seg], fps, t_first, end)
-        if method.background_components > 0:
-            ref = bandpass(ru, fps, method.band_bpm, method.filter_order)[-n_win:]
+    verdicts = {}
+    for name in signals:
+        filt = bandpass(raw[name], fps, method.band_bpm, method.filter_order)[-n_win:]
+        if back[name] is not None and method.background_components > 0:
+            ref = bandpass(back[name], fps, method.band_bpm, method.filter_order)[-n_win:]
             filt = remove_common(filt, ref, method.background_components)
-    if method.selection == "periodicity":
-        top = top_k_by_periodicity(filt, fps, method.band_bpm, method.top_k, method.welch_segment_s)
-    else:
-        top = top_k_by_energy(filt, method.top_k)
-    strong = filt[:, top]
-    v = judge(strong, fps, method, history.rates)
-    amp = measure_amplitude(
-        grid_t,
-        xu,
-        fps,
-        method.band_bpm,
-        order=method.filter_order,
-        smooth_s=method.breathing.smooth_s,
-        background=ru,
-    )
+        if method.selection == "periodicity":
+            top = top_k_by_periodicity(
+                filt, fps, method.band_bpm, method.top_k, method.welch_segment_s
+            )
+        else:
+            top = top_k_by_energy(filt, method.top_k)
+        v = judge(filt[:, top], fps, method, history.rates)
+        if v.accepted and below_band(
+            raw[name][:, top], fps, v.rr_bpm, method.band_bpm, method.nfft
+        ):
+            v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
+        verdicts[name] = v
+    measure = choose_measure(verdicts)
+    v = verdicts[measure]
+    limits = {
+        name: detectability(amps[name], s.sensitivity, px_per_m, method.breathing, method.top_k)
+        for name, s in signals.items()
+    }
     check, breathing = check_breathing(
-        amp,
+        amps,
+        measure,
         history.breathing,
         method.breathing,
         k=method.top_k,
-        accepted=v.accepted,
+        accepted={name: verdict.accepted for name, verdict in verdicts.items()},
         settle_s=method.settle_s,
         baseline_windows=method.baseline_windows,
-        resolvable=roi_px is None or roi_px >= method.breathing.min_roi_px,
+        limits=limits,
     )
     gated = check.reason is not None and method.breathing.gate
     accepted = v.accepted and not gated
     rr = v.rr_bpm if accepted else None
     rates = (*history.rates, rr)[-NEIGHBOURS:] if rr is not None else history.rates
-    ref_blocks = reference_blocks(history.breathing, amp, method.top_k)
-    trace_t, trace_y = _trace(grid_t, amp.inband[:, ref_blocks], fps, method.step_s, whole_trace)
-    sq = v.quality
+    ref_blocks = reference_blocks(
+        history.breathing.baseline_of(measure), amps[measure], method.top_k
+    )
+    inband = amps[measure].inband[:, ref_blocks]
+    trace_t, trace_y = _trace(grid_t, inband, fps, method.step_s, whole_trace)
+    sq, limit = v.quality, limits[measure]
     result = WindowResult(
         index=index,
         start_s=start,
@@ -350,11 +416,15 @@ def analyse_window(
         harmonic_correction=v.correction if accepted else "",
         reason=(check.reason if gated else None) or v.reason or "",
         fps=fps,
+        measure=measure,
         breathing=check.state,
+        breathing_note=check.note,
         amplitude=check.amplitude,
         noise_floor=check.noise_floor,
         amplitude_ratio=check.ratio,
         snr=check.snr,
+        expected_excursion=None if limit is None else limit.expected,
+        expected_snr=None if limit is None else limit.snr,
         events=check.events,
         trace_t=trace_t,
         trace_y=trace_y,

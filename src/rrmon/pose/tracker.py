@@ -39,14 +39,18 @@ import numpy as np
 
 from rrmon.config import MAX_AVERAGE_FRAMES, PoseConfig, SignalConfig
 from rrmon.extract import (
+    INTENSITY,
     MIN_BACKGROUND_BLOCKS,
+    MOTION,
     BlockGrid,
     BlockMotion,
+    BlockSignals,
     background_grid,
     chest_grid,
     expand,
     outside,
     sample_frame,
+    shift_sensitivity,
 )
 from rrmon.frames import Box, Channel, Frame
 from rrmon.motion_map import (
@@ -134,10 +138,11 @@ class Subject:
         signal: SignalConfig,
         shape: tuple[int, int],
         model: str,
-        motion: bool = False,
+        measures: tuple[str, ...] = (INTENSITY,),
         track_id: int | None = None,
     ) -> None:
         self.signal = signal
+        self.measures = measures
         self.shape = shape
         self.track_id = track_id  # the person's identity with several people, else None
         self.record = PoseRecord(model=model)
@@ -152,12 +157,20 @@ class Subject:
         self._offset: np.ndarray | None = None
         self._last_row: np.ndarray | None = None
         self._anchor_pending = False
-        self._motion = (BlockMotion(), BlockMotion()) if motion else None
+        self._motion = (BlockMotion(), BlockMotion()) if MOTION in measures else None
+        self._sensitivity_pending = False
+        self.sensitivity: np.ndarray | None = None  # intensity per pixel of vertical shift
+        self.px_per_m: float | None = None  # the subject's scale, from the torso keypoints
 
     @property
     def n_chest(self) -> int:
-        """Chest columns at the start of each sample row (the rest are background)."""
+        """Chest columns at the start of each measure's part of a sample row."""
         return self._grid.size if self._grid is not None else 0
+
+    @property
+    def n_background(self) -> int:
+        """Background columns after the chest columns of each measure's part."""
+        return self._background.size if self._background is not None else 0
 
     @property
     def roi_px(self) -> int | None:
@@ -181,6 +194,7 @@ class Subject:
             self.roi_since = t
         self.roi = box
         self._grid = chest_grid(box, self.shape, s)
+        self._sensitivity_pending = True
         self._anchor_pending = self._last_row is not None
         if self._background is None and self._last_row is None:
             self._background = background_grid(
@@ -194,21 +208,31 @@ class Subject:
                 self._motion[1].regrid(self._background)
 
     def sample(self, frame: Frame, channel: Channel) -> np.ndarray | None:
-        """One sample row (chest blocks, then background blocks), or None without an ROI.
+        """One sample row, or None without an ROI: for each of ``measures`` in turn, the
+        chest blocks then the background blocks.
 
-        The blocks' mean ``channel`` (paper §III-C), or with ``signal.measure: motion``
-        their cumulative vertical displacement (``rrmon.extract.BlockMotion``). A row
-        holding non-finite values is returned as it is, for the caller to drop; finite
-        rows are re-anchored after an ROI move.
+        ``intensity`` is the blocks' mean ``channel`` (paper §III-C), re-anchored after an
+        ROI move so that the series continues without a step; ``motion`` their cumulative
+        vertical displacement (``rrmon.extract.BlockMotion``), continuous by construction.
+        A row holding non-finite values is returned as it is, for the caller to drop.
         """
         if self._grid is None:
             return None
+        if self._sensitivity_pending:
+            self.sensitivity = shift_sensitivity(frame, self._grid, channel)
+            self._sensitivity_pending = False
+        parts = []
+        if INTENSITY in self.measures:
+            parts.append(self._intensity(frame, channel))
         if self._motion is not None:
-            # displacements continue across ROI moves by construction (BlockMotion.regrid)
             chest, back = self._motion
-            if self._background is None:
-                return chest.step(frame)
-            return np.concatenate([chest.step(frame), back.step(frame)])
+            parts.append(chest.step(frame))
+            if self._background is not None:
+                parts.append(back.step(frame))
+        return np.concatenate(parts)
+
+    def _intensity(self, frame: Frame, channel: Channel) -> np.ndarray:
+        assert self._grid is not None
         row = sample_frame(frame, self._grid, channel)
         if self._background is not None:
             row = np.concatenate([row, sample_frame(frame, self._background, channel)])
@@ -223,12 +247,21 @@ class Subject:
         self._last_row = row
         return row
 
-    def reference(self, x: np.ndarray) -> np.ndarray | None:
-        """The background columns of sample rows ``x`` clear of the subject, or None."""
+    def signals(self, x: np.ndarray) -> dict[str, BlockSignals]:
+        """Sample rows ``x`` split by measure: the chest columns, the background columns
+        clear of the subject (None where too few are) and each chest block's response to
+        a one-pixel vertical shift in that measure (``rrmon.breathing.detectability``)."""
+        n, m = self.n_chest, self.n_background
         ok = self._background_ok
-        if ok is None or ok.sum() < MIN_BACKGROUND_BLOCKS:
-            return None
-        return x[:, self.n_chest :][:, ok]
+        out = {}
+        for i, measure in enumerate(self.measures):
+            part = x[:, i * (n + m) : (i + 1) * (n + m)]
+            ref = None
+            if ok is not None and ok.sum() >= MIN_BACKGROUND_BLOCKS:
+                ref = part[:, n:][:, ok]
+            sens = self.sensitivity if measure == INTENSITY else np.ones(n)
+            out[measure] = BlockSignals(part[:, :n], ref, sens)
+        return out
 
     def found(
         self,
@@ -246,6 +279,7 @@ class Subject:
         self.seen(t)
         if force or self.roi is None or box_iou(self.roi, roi.box) < move_iou:
             self.record.found(person, roi, rgb, how, pose_pass)
+            self.px_per_m = roi.px_per_m
             self.record.people = people  # every face in the saved frame gets blurred
             box = tuple(int(round(v)) for v in person.box)
             self.set_roi(roi.box, t, person_box=box)
@@ -293,14 +327,14 @@ class Tracker:
         fixed_roi: Box | Callable[[tuple[int, int]], Box] | None = None,
         timer: StageTimer | None = None,
         warn: Callable[[str], None] = log.warning,
-        motion: bool = False,
+        measures: tuple[str, ...] = (INTENSITY,),
         average_s: float = 0.0,
     ) -> None:
         if pose is None and fixed_roi is None:
             raise ValueError("Tracker needs a pose estimator or a fixed ROI")
         self.timer = timer or StageTimer()
         self._warn = warn
-        self._measure_motion = motion
+        self._measures = measures
         self.cfg = cfg
         self.signal = signal
         self._pose = pose
@@ -329,7 +363,7 @@ class Tracker:
         ``channel`` is the one the signals are measured in (the motion map uses it too).
         """
         if self.subject is None:
-            self.subject = Subject(self.signal, frame.shape, self.model, self._measure_motion)
+            self.subject = Subject(self.signal, frame.shape, self.model, self._measures)
         self.remember(frame)
         if t >= self._next_detect:
             self._detect(frame, t)
@@ -391,6 +425,7 @@ class Tracker:
             return  # acted on only when the next map, MAP_EVERY_S later, agrees
         assert found.box is not None
         rec.mapped(found, frame.rgb())
+        subject.px_per_m = None  # no keypoints: the map's subject has no known scale
         person_box = tuple(int(round(v)) for v in person.box) if person is not None else found.box
         subject.set_roi(found.box, t, person_box=person_box)
         self._next_detect = t + (self.cfg.redetect_s if self.cfg.redetect_s > 0 else math.inf)
@@ -501,7 +536,7 @@ class Tracker:
             if other is None:
                 if len(self.others) + 1 >= self.cfg.max_people:
                     continue
-                other = Subject(self.signal, shape, self.model, self._measure_motion, track_id=pid)
+                other = Subject(self.signal, shape, self.model, self._measures, track_id=pid)
                 self.others[pid] = other
             other.record.detections += 1
             got = chest_roi(p, shape, self.cfg)
