@@ -105,6 +105,21 @@ def decide_status(
     return "no_reliable_signal"
 
 
+def window_warnings(windows: Sequence[WindowResult], band_bpm: tuple[float, float]) -> list[str]:
+    """Warnings a person must read that only the windows can tell.
+
+    Breathing slower than the band (``below_band``) is a danger sign in itself, and the
+    rate it would have shown is its harmonic, so it is never reported as a rate.
+    """
+    slow = [w for w in windows if w.reason == Reason.BELOW_BAND]
+    if not slow:
+        return []
+    return [
+        f"breathing slower than {band_bpm[0]:g} BPM, the band measured, in {len(slow)} "
+        "window(s): no rate given (its harmonic would pass for one); check the casualty"
+    ]
+
+
 def phases(windows: Sequence[WindowResult], tolerance: float = 0.15) -> list[dict]:
     """Runs of consecutive accepted windows with a consistent rate (beyond the paper).
 

@@ -94,7 +94,12 @@ def build_engine(
 ) -> Engine:
     """An engine for one camera: ``pose`` or the profile's, or a fixed ROI."""
     if roi is not None:
-        return Engine(profile, modality, fixed_roi=partial(fixed_roi_box, roi), timer=timer)
+        return Engine(
+            profile,
+            modality,
+            fixed_roi=partial(fixed_roi_box, roi, min_px=profile.signal.grid_size),
+            timer=timer,
+        )
     return Engine(profile, modality, pose=pose or load_pose(profile.pose), timer=timer)
 
 

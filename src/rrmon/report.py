@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rrmon import __version__
-from rrmon.aggregate import WindowLog, decide_status, phases
+from rrmon.aggregate import WindowLog, decide_status, phases, window_warnings
 from rrmon.atomic import write_csv
 from rrmon.engine import Engine
 from rrmon.jsonfmt import rounded
@@ -103,7 +103,11 @@ def build_report(
             "thresholds": engine.method.thresholds.model_dump(),
         },
         "timing": engine.timer.summary(),
-        "warnings": list(dict.fromkeys([*engine.warnings, *warnings])),
+        "warnings": list(
+            dict.fromkeys(
+                [*engine.warnings, *warnings, *window_warnings(windows, engine.method.band_bpm)]
+            )
+        ),
     }
     if several:
         report["primary_person_id"] = subject.track_id if subject is not None else None

@@ -212,12 +212,13 @@ def chest_roi(person: Person, shape: tuple[int, int], cfg: PoseConfig) -> ChestR
 FixedRoi = tuple[float, float, float, float]  # x0, y0, x1, y1: pixels, or fractions ≤ 1
 
 
-def fixed_roi_box(roi: FixedRoi, shape: tuple[int, int]) -> Box:
+def fixed_roi_box(roi: FixedRoi, shape: tuple[int, int], min_px: int = 1) -> Box:
     """A fixed ROI in pixels inside a frame of ``shape`` (height, width).
 
     Values all within [0, 1] are fractions of the frame. The ROI must lie inside the
-    frame and enclose at least one pixel; anything else is a ``UsageError`` naming the
-    frame's size (it is never silently clipped or reordered).
+    frame and span at least ``min_px`` pixels each way (the grid's points, paper §III-C:
+    fewer cannot hold them apart); anything else is a ``UsageError`` naming the frame's
+    size (it is never silently clipped or reordered).
     """
     h, w = shape
     vals = [float(v) for v in roi]
@@ -230,6 +231,11 @@ def fixed_roi_box(roi: FixedRoi, shape: tuple[int, int]) -> Box:
         raise UsageError(f"fixed ROI {_show(roi)}: x1 must exceed x0 and y1 exceed y0")
     if x1 > w or y1 > h:
         raise UsageError(f"fixed ROI {_show(roi)} lies outside the {w}×{h} frame")
+    if min(x1 - x0, y1 - y0) < min_px:
+        raise UsageError(
+            f"fixed ROI {_show(roi)} is {x1 - x0}×{y1 - y0} px: too small to hold the "
+            f"{min_px}×{min_px} grid of points; give at least {min_px} px each way"
+        )
     return x0, y0, x1, y1
 
 

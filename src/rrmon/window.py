@@ -375,6 +375,12 @@ def analyse_window(
         ):
             v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
         verdicts[name] = v
+    if any(v.reason == Reason.BELOW_BAND for v in verdicts.values()):
+        # breathing slower than the band is the subject's, whichever measure showed it
+        verdicts = {
+            name: dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
+            for name, v in verdicts.items()
+        }
     measure = choose_measure(verdicts)
     v = verdicts[measure]
     limits = {
