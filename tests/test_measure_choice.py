@@ -3,7 +3,7 @@
 Frames are drawn here, so the truth is exact: a textured garment that moves with the
 breath (displacement sees it; the intensity of a block changes only through the texture's
 gradient, which a sideways sway drives too) and a plain garment whose breathing shows only
-as shading (no texture: no displacement can be measured). Both run through the engine
+as shading (no texture: no displacement can be measured), in front of a still room. Both run through the engine
 with a fixed ROI, exactly as ``rrmon analyze --roi`` does.
 """
 
@@ -25,6 +25,7 @@ def _frames(kind: str, seconds: float = 40.0, seed: int = 0) -> list[ArrayFrame]
     t = np.arange(0, seconds, 1 / FS)
     breath = np.sin(2 * np.pi * RATE / 60 * t)
     y, x = np.mgrid[0:220, 0:320].astype(np.float64)
+    wall = 90 + 30 * np.sin(0.3 * x) * np.cos(0.2 * y)  # the room behind, still
     frames = []
     for ti, b in zip(t, breath, strict=True):
         if kind == "textured":  # the garment's pattern rises by 0.6 px at each breath
@@ -32,7 +33,8 @@ def _frames(kind: str, seconds: float = 40.0, seed: int = 0) -> list[ArrayFrame]
             img = 120 + 40 * np.sin(0.21 * x + 0.17 * yy) + 30 * np.cos(0.13 * yy - 0.05 * x)
             img = img + rng.normal(0, 1.0, img.shape)
         else:  # a plain garment: no texture at all; the chest's shading brightens by 1.5
-            img = np.full(y.shape, 110.0 + 1.5 * b + rng.normal(0, 0.3))
+            img = wall.copy()
+            img[20:200, 30:290] = 110.0 + 1.5 * b + rng.normal(0, 0.3)
         frames.append(ArrayFrame(float(ti), np.clip(img, 0, 255).astype(np.float32)))
     return frames
 

@@ -9,8 +9,9 @@ decision, stated in three sentences:
    noise), the window's excursion is compared with that baseline and the AASM rule
    applies: a drop of ≥ 90 % for ≥ 10 s is an apnea, of ≥ 30 % for ≥ 10 s a hypopnea
    (AASM Manual for the Scoring of Sleep and Associated Events v2.6, respiratory rules
-   1A and 1B). The excursion is the in-band power above the noise floor, so a fall into
-   the noise reads as a drop of nearly 100 % only where the baseline stood far above it.
+   1A and 1B). The excursion is the in-band power above the noise floor; a fall into
+   the noise (within ``floor_ratio`` floors) is a drop of 100 %: breathing that stood
+   plainly above the noise and fell into it has stopped, as far as a camera can tell.
 2. **Against the detection limit.** Without such a baseline, breathing is called absent
    only where the weakest normal breathing would have stood ``detect_snr`` noise floors
    above the noise (``detectability``: the subject's scale in pixels per metre, from the
@@ -26,8 +27,10 @@ the part across its view, hence ``min_excursion_mm`` = 1 mm, a quarter of the lo
 ``detect_snr`` = 4: a block's in-band power over a 15 s window has ν ≈ 2·B·T ≈ 13
 degrees of freedom in the 8–35 BPM band, so noise alone exceeds 2.7 floors once in a
 thousand windows, while breathing at 4 floors above the noise reads about 5;
-``snr_absent`` = 1.5: three quarters of 64 noise-only blocks stay below 1.5 floors (the
-upper quartile of χ²₁₃/13 is 1.23).
+``floor_ratio`` = 2: the envelope, smoothed over ``smooth_s`` = 4 s, has ν ≈ 3.6, and
+noise alone stays below 2 floors nine times in ten; ``snr_absent`` = 1.5: three
+quarters of 64 noise-only blocks stay below 1.5 floors (the upper quartile of χ²₁₃/13
+is 1.23).
 
 The excursion of a block is its in-band power above the **noise floor** measured in the
 same window (``measure_amplitude``). The rule is causal: each sample of the smoothed
@@ -411,7 +414,11 @@ def check_breathing(
     seen = [lim for lim in limits.values() if lim is not None]
     visible = any(lim.detectable for lim in seen)
     quiet = False
-    drops = [_drop(amps[m], state.baseline_of(m), k) for m in amps if state.baseline_of(m)]
+    drops = [
+        _drop(amps[m], state.baseline_of(m), k, cfg.floor_ratio)
+        for m in amps
+        if state.baseline_of(m)
+    ]
     if drops:
         ratio_t = np.min(np.stack([d[0] for d in drops]), axis=0)
         ratio = min(d[1] for d in drops)
@@ -456,16 +463,23 @@ def check_breathing(
     return check, new
 
 
-def _drop(amp: Amplitude, baseline: tuple[np.ndarray, ...], k: int) -> tuple[np.ndarray, float]:
+def _drop(
+    amp: Amplitude, baseline: tuple[np.ndarray, ...], k: int, floor_ratio: float
+) -> tuple[np.ndarray, float]:
     """Excursion over the baseline's: per sample (smoothed envelope) and for the window.
 
     Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
-    power), median over the blocks; the excess is the power above the noise floor.
+    power), median over the blocks; the excess is the power above the noise floor. A
+    sample whose envelope lies within ``floor_ratio`` floors is 0: breathing that stood
+    plainly above the noise (the baseline's condition) and fell into it has stopped, as
+    far as a camera can tell.
     """
     ref = reference_blocks(baseline, amp, k)
     base = np.maximum(np.median(np.stack(baseline), axis=0)[ref], 1e-30)
     env = amp.envelope[:, ref]
     ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
+    within = np.median(env / np.maximum(amp.floor[ref], 1e-30), axis=1) <= floor_ratio
+    ratio_t[within] = 0.0  # fallen into the noise: nothing of the breathing seen is left
     return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base)))
 
 

@@ -189,6 +189,12 @@ class BreathingConfig(_Strict):
         default=120.0, gt=0.0, le=3600.0, description="AASM pre-event baseline: last 2 min"
     )
     smooth_s: float = Field(default=4.0, gt=0.0, le=30.0, description="envelope smoothing")
+    floor_ratio: float = Field(
+        default=2.0,
+        ge=1.0,
+        le=100.0,
+        description="against a baseline: an envelope within this many noise floors is none",
+    )
     snr_absent: float = Field(
         default=1.5,
         ge=0.1,

@@ -186,8 +186,9 @@ def below_band(
     where it passes for the rate; the subharmonic tests of §III-E cannot correct to a
     rate outside the band. Here the unfiltered spectrum (linear trend removed, Hann,
     z-normalised blocks averaged) is read at rr/2 and rr/3 below the band's low edge: a
-    local maximum there, within half a frequency bin, at least as strong as the rate
-    itself, is the fundamental (a breathing waveform's harmonics are weaker than it).
+    peak there (prominent by half its height, which the slope of slow drift is not),
+    within half a frequency bin, at least as strong as the rate itself, is the
+    fundamental (a breathing waveform's harmonics are weaker than it).
 
     Examples
     --------
@@ -206,7 +207,9 @@ def below_band(
     power = (np.abs(np.fft.rfft(z * np.hanning(n)[:, None], n=nfft, axis=0)) ** 2).mean(axis=1)
     f = np.fft.rfftfreq(nfft, d=1.0 / fs)
     half_bin = 0.5 * fs / n
-    peaks, _ = signal.find_peaks(power)
+    # a peak, not a wiggle on the slope of slow drift: it stands out by half its height
+    peaks, _ = signal.find_peaks(power, prominence=0.0)
+    peaks = peaks[signal.peak_prominences(power, peaks)[0] >= 0.5 * power[peaks]]
 
     def peak_near(hz: float) -> float:
         near = peaks[np.abs(f[peaks] - hz) <= half_bin]

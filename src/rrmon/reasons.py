@@ -31,6 +31,7 @@ class Reason(StrEnum):
     APNEA_ONSET = "apnea_onset"  # breathing stopped partway through the window
     BREATHING_RESUMED = "breathing_resumed"  # breathing restarted partway through
     BREATHING_ABSENT = "breathing_absent"  # at the noise floor, never seen breathing
+    NOISE_FLOOR = "noise_floor"  # in-band power below what noise alone puts there
     BELOW_BAND = "below_band"  # breathing slower than the band: its harmonic is no rate
     # why a verdict is "unknown" while the window keeps its rate (windows[].breathing_note)
     BELOW_DETECTION_LIMIT = "below_detection_limit"  # the weakest breathing would not show

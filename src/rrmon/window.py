@@ -31,6 +31,7 @@ from rrmon.breathing import (
     detectability,
     measure_amplitude,
     reference_blocks,
+    signal_to_noise,
 )
 from rrmon.config import BreathingConfig, Modality, Profile, Thresholds
 from rrmon.extract import INTENSITY, MOTION, BlockSignals
@@ -370,6 +371,9 @@ def analyse_window(
         else:
             top = top_k_by_energy(filt, method.top_k)
         v = judge(filt[:, top], fps, method, history.rates)
+        if v.accepted and signal_to_noise(amps[name], method.top_k) < 1.0:
+            # a periodicity with less in-band power than noise alone puts there
+            v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.NOISE_FLOOR)
         if v.accepted and below_band(
             raw[name][:, top], fps, v.rr_bpm, method.band_bpm, method.nfft
         ):
