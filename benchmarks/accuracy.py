@@ -14,7 +14,8 @@ that ``rrmon analyze`` calls, with variants:
 * ``paper``: the paper's method as written (single strongest signal for the SQI, no
   coverage gate, no breathing gate, energy ranking, intensity signals);
 * with ``--measures``: each combination of the block signal (``intensity`` / ``motion``)
-  and the top-k ranking (``energy`` / ``periodicity``), to choose per modality;
+  and the top-k ranking (``energy`` / ``periodicity``), fixed, against the default
+  choice of the measure inside each window (``signal.measure: auto``);
 * with ``--layouts``: the adaptive block layout (``signal.layout: adaptive``: blocks no
   larger than their grid cell on a small, far ROI);
 
@@ -51,14 +52,13 @@ from rrmon.simulate.scenario import SIMULATOR_VERSION
 
 ROOT = Path(__file__).resolve().parent
 CACHE = ROOT / ".cache" / f"accuracy-v{SIMULATOR_VERSION}"
-INTENSITY = {m.value: "intensity" for m in Modality}
 PAPER = {
     "sqi": {"spectrum": "top1", "min_coverage": 0.0},
     "breathing": {"gate": False},
-    "signal": {"measure": INTENSITY, "selection": "energy"},
+    "signal": {"measure": "intensity", "selection": "energy"},
 }
 MEASURES = {
-    f"{kind}/{rank}": {"signal": {"measure": {m.value: kind for m in Modality}, "selection": rank}}
+    f"{kind}/{rank}": {"signal": {"measure": kind, "selection": rank}}
     for kind in ("intensity", "motion")
     for rank in ("energy", "periodicity")
 }
