@@ -399,8 +399,8 @@ def check_breathing(
     measure's SQI decision (paper §III-D); ``measure`` is the one the window's rate comes
     from; ``limits`` each measure's ``detectability``. Each measure keeps its own
     baseline, joined only by windows that measure plainly saw breathing in; the drop is
-    the largest any measure with a baseline shows (breathing that one measure saw
-    plainly and no longer sees has stopped, whatever drift another measure keeps).
+    read in the measure whose baseline stands highest above this window's noise (the
+    one that can tell a drop best).
     ``k`` is the number of reference blocks (the paper's top-k); ``settle_s`` how far
     behind the window's end the event rule examines samples (the smoothed envelope needs
     that much of the future); ``baseline_windows`` how many windows make a baseline.
@@ -420,8 +420,8 @@ def check_breathing(
         if state.baseline_of(m)
     ]
     if drops:
-        ratio_t = np.min(np.stack([d[0] for d in drops]), axis=0)
-        ratio = min(d[1] for d in drops)
+        # the measure whose baseline stands highest above today's noise reads the drop
+        ratio_t, ratio, _ = max(drops, key=lambda d: d[2])
     else:
         quiet = visible and all(_at_floor(a, cfg) for a in amps.values())
         if quiet and (state.floor_windows or state.event is not None):
@@ -465,8 +465,9 @@ def check_breathing(
 
 def _drop(
     amp: Amplitude, baseline: tuple[np.ndarray, ...], k: int, floor_ratio: float
-) -> tuple[np.ndarray, float]:
-    """Excursion over the baseline's: per sample (smoothed envelope) and for the window.
+) -> tuple[np.ndarray, float, float]:
+    """Excursion over the baseline's: per sample (smoothed envelope), for the window, and
+    the baseline's excess over this window's noise floor (how well it can tell a drop).
 
     Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
     power), median over the blocks; the excess is the power above the noise floor. A
@@ -480,7 +481,8 @@ def _drop(
     ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
     within = np.median(env / np.maximum(amp.floor[ref], 1e-30), axis=1) <= floor_ratio
     ratio_t[within] = 0.0  # fallen into the noise: nothing of the breathing seen is left
-    return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base)))
+    strength = float(np.median(base / np.maximum(amp.floor[ref], 1e-30)))
+    return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base))), strength
 
 
 def _at_floor(amp: Amplitude, cfg: BreathingConfig) -> bool:
