@@ -4,11 +4,17 @@ The final rate is the SQI-weighted median of the accepted windows: the value at 
 cumulative SQI weight of the sorted estimates reaches half of the total weight. The same
 aggregation gives the report's rate (all windows of a run) and the monitor's rolling rate
 (the windows of the last ``rate.horizon_s`` seconds), and one status rule serves both.
+
+Beyond the paper, ``minute_rate`` is the rate a medic counting the last minute would
+count (``rr_60s_bpm``): the time-weighted mean over the last 60 s, the figure the DARPA
+Triage Challenge scores (``rrmon.casualty``). The same function serves the report and the
+monitor.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,6 +81,124 @@ def rolling_rr(
         if now_s - horizon_s < end <= now_s + 1e-9 and w.accepted and w.rr_bpm is not None
     ]
     return aggregate_rr(recent), len(recent)
+
+
+MINUTE_S = 60.0  # the challenge's assessment span: the true rate averaged over 60 s
+# A rate needs half the minute measured. If the unmeasured part breathed at a rate up to
+# 6 BPM from the measured part (a resting adult's rate varies by about that within a
+# minute; the protocol's phase changes are larger and are seen, not guessed), the mean is
+# still within the challenge's 3 BPM; below half, one unseen phase can move it further.
+MIN_MEASURED_FRACTION = 0.5
+GRID_S = 0.1  # resolution of the minute's time grid
+
+
+@dataclass(frozen=True, slots=True)
+class MinuteRate:
+    """The breaths of the last ``horizon_s`` seconds as a rate (``rr_60s_bpm``).
+
+    ``t_s`` is the instant it refers to (the minute's end); ``measured_fraction`` the share
+    of the minute with a rate (an accepted window or an apnea); ``apnea_s`` the seconds of
+    apnea in it (counted as zero breaths); ``gaps`` the unmeasured (start, end) spans.
+    ``rr_bpm`` is None when less than ``MIN_MEASURED_FRACTION`` was measured.
+    """
+
+    rr_bpm: float | None
+    t_s: float
+    measured_fraction: float
+    apnea_s: float
+    gaps: tuple[tuple[float, float], ...]
+    horizon_s: float = MINUTE_S
+
+    @property
+    def observed_from_s(self) -> float | None:
+        """The first measured instant of the minute (None when nothing was measured)."""
+        if self.measured_fraction <= 0:
+            return None
+        start = self.t_s - self.horizon_s
+        return self.gaps[0][1] if self.gaps and self.gaps[0][0] <= start + 1e-6 else start
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields of the report's ``rr_60s``."""
+        return {
+            "rr_bpm": None if self.rr_bpm is None else round(self.rr_bpm, 2),
+            "t_s": round(self.t_s, 3),
+            "horizon_s": self.horizon_s,
+            "measured_fraction": round(self.measured_fraction, 3),
+            "apnea_s": round(self.apnea_s, 1),
+            "gaps": [list(g) for g in self.gaps],
+        }
+
+
+def minute_rate(
+    spans: Iterable[tuple[float, float, float]],
+    apneas: Iterable[tuple[float, float | None]],
+    t_s: float,
+    horizon_s: float = MINUTE_S,
+    min_fraction: float = MIN_MEASURED_FRACTION,
+) -> MinuteRate:
+    """The time-weighted rate of ``(t_s - horizon_s, t_s]`` (beyond the paper).
+
+    ``spans`` are the (start, end, rate) of accepted windows; each instant takes the mean
+    rate of the windows covering it, so every window weighs by how much of the minute it
+    covers. ``apneas`` are (onset, end or None while ongoing): no breaths, whatever a
+    window covering them says. Instants that neither covers are gaps, excluded from the
+    mean. The mean of a per-instant rate over the minute is its breath count per minute.
+
+    Examples
+    --------
+    >>> m = minute_rate([(0, 15, 12.0), (15, 30, 12.0), (30, 45, 12.0), (45, 60, 18.0)], [], 60)
+    >>> m.rr_bpm, m.measured_fraction
+    (13.5, 1.0)
+    >>> m = minute_rate([(30, 45, 12.0), (45, 60, 12.0)], [(10, 30)], 60)  # 0-10 s unseen
+    >>> round(m.rr_bpm, 2), m.apnea_s, m.gaps  # 30 s at 12 and 20 s at 0 over 50 s
+    (7.2, 20.0, ((0.0, 10.0),))
+    >>> minute_rate([(45, 60, 12.0)], [], 60).rr_bpm is None  # a quarter of the minute
+    True
+    """
+    n = int(round(horizon_s / GRID_S))
+    t = t_s - horizon_s + (np.arange(n) + 0.5) * GRID_S
+    total = np.zeros(n)
+    count = np.zeros(n)
+    for start, end, rr in spans:
+        inside = (t > start) & (t < end)
+        total[inside] += rr
+        count[inside] += 1
+    apnea = np.zeros(n, dtype=bool)
+    for start, end in apneas:
+        apnea |= (t > start) & (t < (t_s if end is None else end))
+    measured = apnea | (count > 0)
+    rate = np.where(apnea, 0.0, total / np.maximum(count, 1))
+    fraction = float(measured.mean())
+    rr = float(rate[measured].mean()) if fraction >= min_fraction and measured.any() else None
+    edges = np.flatnonzero(np.diff(np.r_[0, (~measured).astype(np.int8), 0]))
+    gaps = tuple(
+        (round(float(t[a] - GRID_S / 2), 3), round(float(t[b - 1] + GRID_S / 2), 3))
+        for a, b in zip(edges[::2], edges[1::2], strict=True)
+    )
+    apnea_s = round(float(apnea.sum() * GRID_S), 3)
+    return MinuteRate(rr, t_s, fraction, apnea_s, gaps, horizon_s)
+
+
+def window_minute_rate(
+    windows: Iterable[WindowResult],
+    events: Iterable[Event],
+    t_s: float,
+    horizon_s: float = MINUTE_S,
+    offset_s: float = 0.0,
+) -> MinuteRate:
+    """``minute_rate`` of accepted ``windows`` and apnea ``events`` (engine clock plus
+    ``offset_s``) for the minute ending at ``t_s``."""
+    spans = [
+        (w.start_s + offset_s, w.end_s + offset_s, w.rr_bpm)
+        for w in windows
+        if w.accepted and w.rr_bpm is not None
+    ]
+    apneas = [
+        (e.start_s + offset_s, None if e.end_s is None else e.end_s + offset_s)
+        for e in events
+        if e.type == "apnea"
+    ]
+    return minute_rate(spans, apneas, t_s, horizon_s)
 
 
 def decide_status(
@@ -219,3 +343,9 @@ class WindowLog:
     def valid_fraction(self) -> float:
         """Share of the run's windows accepted with a rate."""
         return valid_fraction(self.windows)
+
+    def minute_rate(self, horizon_s: float = MINUTE_S) -> MinuteRate | None:
+        """The rate of the run's last minute (``minute_rate``); None without windows."""
+        if not self.windows:
+            return None
+        return window_minute_rate(self.windows, self.events, self.windows[-1].end_s, horizon_s)
