@@ -125,6 +125,7 @@ class MinuteRate:
             "horizon_s": self.horizon_s,
             "measured_fraction": round(self.measured_fraction, 3),
             "apnea_s": round(self.apnea_s, 1),
+            "observed_from_s": self.observed_from_s,
             "gaps": [list(g) for g in self.gaps],
         }
 

@@ -9,8 +9,11 @@ unknown), ``events`` (apnea and hypopnea), ``phases``, ``valid_window_fraction``
 method — keypoints, "fixed" or "motion_map" —, confidence), ``pose`` (model, keypoint
 confidences, the detection ``pass`` that found the subject), ``windows`` (start_s, end_s,
 accepted, rr_bpm, sqi, spectral_flatness, peak_prominence, autocorr, harmonic_correction,
-…; seconds from the first frame of the input), ``timing``, ``version``. Reports hold no
-image data.
+…; seconds from the first frame of the input), ``timing``, ``version``;
+``rr_60s_bpm`` (the time-weighted rate of the last minute, what a medic would count;
+null when less than half of it was measured), ``rr_60s`` (its time, measured share,
+apnea seconds and gaps; ``rrmon.aggregate.minute_rate``), ``respiratory_distress``
+(true | false | null when unknown; ``rrmon.triage``). Reports hold no image data.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from rrmon.atomic import write_csv
 from rrmon.engine import Engine
 from rrmon.jsonfmt import rounded
 from rrmon.pose.tracker import PoseRecord, Subject
-from rrmon.triage import triage_hint
+from rrmon.triage import respiratory_distress, triage_hint
 from rrmon.window import WINDOW_FIELDS
 
 
@@ -73,6 +76,7 @@ def build_report(
         "status": status,
         "rr_bpm": rounded(rr, 2),
         "breathing": own.breathing,
+        **minute_fields(own),
         "events": [e.to_dict() for e in own.events],
         "phases": phases(windows),
         "valid_window_fraction": round(own.valid_fraction, 4),
@@ -159,10 +163,21 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
         "rr_bpm": rounded(rr, 2),
         "breathing": breathing,
         "triage": triage_hint(breathing, rr),
+        **minute_fields(log),
         "events": [e.to_dict() for e in log.events],
         "phases": phases(log.windows),
         "valid_window_fraction": round(log.valid_fraction, 4),
         "windows": [w.to_dict() for w in log.windows],
+    }
+
+
+def minute_fields(log: WindowLog) -> dict[str, Any]:
+    """``rr_60s_bpm``, ``rr_60s`` and ``respiratory_distress`` of the run's last minute."""
+    minute = log.minute_rate()
+    return {
+        "rr_60s_bpm": rounded(minute.rr_bpm if minute else None, 2),
+        "rr_60s": minute.to_dict() if minute else None,
+        "respiratory_distress": respiratory_distress(log.breathing, minute),
     }
 
 

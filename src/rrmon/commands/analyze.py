@@ -126,6 +126,17 @@ def analyze_command(
     lowlight: str = typer.Option(None, help="Low-light camera recording."),
     topic: str = typer.Option(None, help="Image topic, for ROS 2 bag inputs."),
     no_blur: bool = typer.Option(False, "--no-blur", help="Do not blur faces in images."),
+    casualty_report: Path = typer.Option(
+        None,
+        "--casualty-report",
+        help="Write the casualty reports (DARPA Triage Challenge layout) here: a JSON list.",
+    ),
+    location: str = typer.Option(
+        None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
+    ),
+    system: int = typer.Option(
+        None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -134,6 +145,7 @@ def analyze_command(
     # the heavy stack (numpy, scipy, PyAV, OpenCV, matplotlib) is imported here, not at
     # start-up: `rrmon --help` and usage errors answer without it
     from rrmon.analysis import Request
+    from rrmon.casualty import parse_location
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.outputs import OUT_FILES, write_outputs
@@ -153,8 +165,9 @@ def analyze_command(
         roi=parse_roi(roi),
         source_options={"topic": topic},
     )
+    where = parse_location(location) if location is not None else None
     outputs = Outputs(
-        files={"--json": json_path, "--telemetry": telemetry},
+        files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
@@ -180,7 +193,22 @@ def analyze_command(
             "interrupted while writing; nothing of this run written, the previous files "
             "are unchanged"
         ) from None
+    if casualty_report is not None:
+        written.append(write_casualty_reports(casualty_report, report, where, system))
     print_written(written)
+
+
+def write_casualty_reports(path: Path, report: dict[str, Any], where: Any, system: Any) -> Path:
+    """``--casualty-report``: the run's casualty reports as one JSON list, atomically."""
+    from rrmon.atomic import write_json
+    from rrmon.casualty import reports_from
+    from rrmon.errors import OutputError
+
+    reports = reports_from(report, location=where, drone_id=system)
+    try:
+        return write_json(path, reports)
+    except OSError as exc:
+        raise OutputError(f"--casualty-report {path}: {exc.strerror or exc}") from None
 
 
 def _run(req: Request, telemetry: Path | None, interval: float, quiet: bool) -> tuple[Any, ...]:

@@ -1,0 +1,147 @@
+"""Casualty reports: the challenge's layout, the schema, --location, and end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rrmon.casualty import (
+    EARTH_RADIUS_M,
+    Location,
+    casualty_report,
+    locate_casualty,
+    parse_location,
+    report_errors,
+    reports_from,
+    validate_report,
+)
+from rrmon.errors import UsageError
+
+FULL = {
+    "casualty_id": 3,
+    "drone_id": 1,
+    "observation_start": 10.0,
+    "observation_end": 70.0,
+    "assessment_time": 70.0,
+    "location": {"lat": 48.1, "lon": 11.5, "alt": 520.0},
+    "vitals": {"respiration_rate": 14},
+    "injuries": {"respiratory_distress": False},
+}
+
+
+def test_a_full_report_fits_the_schema_and_the_scorers_field_names() -> None:
+    assert report_errors(FULL) == []
+    # the DTC scorer's top-level names (triage_scorer/schemas/schema.json), no others
+    scorer = {"observation_start", "observation_end", "assessment_time", "casualty_id"}
+    scorer |= {"drone_id", "location", "vitals", "injuries"}
+    assert set(FULL) <= scorer
+
+
+@pytest.mark.parametrize(
+    ("change", "where"),
+    [
+        ({"vitals": {"respiration_rate": 14.5}}, "vitals/respiration_rate"),  # an integer
+        ({"vitals": {"respiration_rate": -1}}, "vitals/respiration_rate"),
+        ({"injuries": {"respiratory_distress": 1}}, "injuries/respiratory_distress"),
+        ({"location": {"lat": 91.0, "lon": 0.0}}, "location/lat"),
+        ({"casualty_id": "a"}, "casualty_id"),
+        ({"team": "x"}, "(report)"),  # closed, as the scorer's is
+        ({"vitals": {"respiration_rate": 14, "confidence": 0.9}}, "vitals"),
+    ],
+)
+def test_the_schema_rejects_what_the_scorer_would(change: dict, where: str) -> None:
+    errors = report_errors(FULL | change)
+    assert errors and errors[0].startswith(where)
+    with pytest.raises(AssertionError):
+        validate_report(FULL | change)
+
+
+def test_a_report_needs_a_vital_or_an_injury() -> None:
+    bare = {k: FULL[k] for k in ("casualty_id", "observation_start", "observation_end")}
+    assert report_errors(bare | {"assessment_time": 1.0})
+
+
+def test_what_was_not_assessed_is_left_out() -> None:
+    r = casualty_report(5, rr_bpm=None, t_s=40.0, observed_from_s=None, distress=True)
+    assert r == {
+        "casualty_id": 5,
+        "observation_start": 40.0,
+        "observation_end": 40.0,
+        "assessment_time": 40.0,
+        "injuries": {"respiratory_distress": True},
+    }
+    r = casualty_report(5, rr_bpm=31.5, t_s=90.0, observed_from_s=30.0, distress=None)
+    assert r is not None and "injuries" not in r and r["vitals"] == {"respiration_rate": 32}
+    assert "location" not in r and "drone_id" not in r
+    assert validate_report(r) is r
+
+
+def test_reports_from_an_analysis_report() -> None:
+    minute = {"t_s": 70.0, "observed_from_s": 10.0}
+    people = [
+        {"id": 1, "rr_60s_bpm": 16.2, "rr_60s": minute, "respiratory_distress": False},
+        {"id": 4, "rr_60s_bpm": None, "rr_60s": minute, "respiratory_distress": None},
+        {"id": 7, "rr_60s_bpm": 6.0, "rr_60s": minute, "respiratory_distress": True},
+    ]
+    out = reports_from({"people": people}, location=Location(1.0, 2.0, 3.0), drone_id=2)
+    assert [r["casualty_id"] for r in out] == [1, 7]  # 4 was not assessed
+    assert out[0]["location"] == {"lat": 1.0, "lon": 2.0, "alt": 3.0}
+    single = {"rr_60s_bpm": 12.0, "rr_60s": minute, "respiratory_distress": False}
+    assert [r["casualty_id"] for r in reports_from(single)] == [0]
+    assert reports_from({"people": []}) == []
+    nobody = {"rr_60s_bpm": None, "rr_60s": None, "respiratory_distress": None}
+    assert reports_from(nobody) == []
+
+
+@pytest.mark.parametrize("text", ["48.1", "a,b", "91,0", "0,181", "1,2,3,4", "nan,1"])
+def test_bad_locations_are_usage_errors(text: str) -> None:
+    with pytest.raises(UsageError, match="--location"):
+        parse_location(text)
+
+
+def test_locating_a_casualty_from_the_fix_heading_and_size() -> None:
+    cam = (600.0, 600.0, 320.0, 180.0)
+    # 1.7 m tall at 204 px: 5 m ahead; the camera looks east
+    loc, rng = locate_casualty(Location(10.0, 20.0, 5.0), 90.0, cam, (300, 0, 340, 204))
+    assert rng == pytest.approx(5.0)
+    east = math.radians(loc.lon - 20.0) * EARTH_RADIUS_M * math.cos(math.radians(10.0))
+    assert east == pytest.approx(5.0, abs=0.01) and loc.lat == pytest.approx(10.0, abs=1e-7)
+    assert loc.alt == 5.0
+    # 45 degrees to the right of a north-looking axis; lying: the shoulder width
+    loc, rng = locate_casualty(Location(0.0, 0.0), 0.0, cam, (880, 0, 960, 30), upright=False)
+    assert rng == pytest.approx(600 * 0.4 / 80 * math.sqrt(2))
+    north = math.radians(loc.lat) * EARTH_RADIUS_M
+    east = math.radians(loc.lon) * EARTH_RADIUS_M
+    assert north == pytest.approx(3.0, abs=0.01) and east == pytest.approx(3.0, abs=0.01)
+
+
+@pytest.mark.slow
+def test_three_simulated_casualties_give_three_valid_reports(tmp_path: Path) -> None:
+    video = tmp_path / "three.mp4"
+    sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--people", "3"]
+    sim += ["--resolution", "640x360", "--fps", "10", "--duration", "70"]
+    subprocess.run(sim, check=True, capture_output=True, timeout=600)
+    out = tmp_path / "reports.json"
+    cmd = [sys.executable, "-m", "rrmon", "analyze", str(video), "--people", "all", "-q"]
+    cmd += ["--casualty-report", str(out), "--location", "48.1,11.5,520", "--system", "2"]
+    cmd += ["--json", str(tmp_path / "report.json")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    reports = json.loads(out.read_text())
+    assert len(reports) == 3 and all(report_errors(r) == [] for r in reports)
+    assert len({r["casualty_id"] for r in reports}) == 3
+    assert all(r["drone_id"] == 2 and r["location"]["alt"] == 520.0 for r in reports)
+    truth = json.loads(video.with_suffix(".json").read_text())
+    analysis = json.loads((tmp_path / "report.json").read_text())
+    for person, report in zip(analysis["people"], reports, strict=True):
+        assert report["vitals"]["respiration_rate"] == round(person["rr_60s_bpm"])
+    # each reported rate within the scorer's 3 BPM of some person's true 60 s mean
+    t = int(reports[0]["assessment_time"])
+    means = [sum(p["truth"]["rate_bpm"][t - 60 : t]) / 60 for p in truth["people"]]
+    for r in reports:
+        assert min(abs(r["vitals"]["respiration_rate"] - m) for m in means) < 3
