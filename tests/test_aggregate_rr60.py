@@ -90,3 +90,37 @@ def test_too_little_of_the_minute_gives_no_rate() -> None:
     nothing = minute_rate([], [], 120.0)
     assert nothing.rr_bpm is None and nothing.observed_from_s is None
     assert WindowLog().minute_rate() is None
+
+
+def test_the_monitor_and_the_report_count_the_same_minute() -> None:
+    from test_live_data import ROI, breathing_frames
+
+    from rrmon.analysis import build_engine
+    from rrmon.commands.inputs import parse_roi
+    from rrmon.config import Modality, load_profile
+    from rrmon.frames import ArrayFrame
+    from rrmon.live import Monitor
+
+    profile = load_profile("generic")
+    records: list[dict] = []
+
+    class Collect:
+        def emit(self, record: dict) -> None:
+            records.append(record)
+
+        def close(self) -> None:
+            pass
+
+    monitor = Monitor(
+        profile, lambda m: build_engine(profile, m, parse_roi(ROI)), Modality.RGB, "t", [Collect()]
+    )
+    for t, img in breathing_frames(75.0, rr_bpm=18.0):
+        monitor.push(Modality.RGB, ArrayFrame(t, img))
+    windows = [r for r in records if r["kind"] == "window"]
+    early = [r for r in windows if r["window_end_s"] < 30.0]
+    assert early and all(r["rr_60s_bpm"] is None for r in early)  # under half a minute
+    last = windows[-1]
+    assert last["rr_60s_bpm"] == pytest.approx(18.0, abs=1.0)
+    assert last["respiratory_distress"] is False
+    report = monitor.report("test", "end_of_input")
+    assert report["rr_60s_bpm"] == last["rr_60s_bpm"] and report["rr_60s"] == last["rr_60s"]

@@ -6,7 +6,9 @@ the SQI's parts, whether it was accepted, its rate, and the *rolling* rate, the
 SQI-weighted median (paper §III-E) over the accepted windows that end within the last
 ``rate.horizon_s`` seconds (default 60; ``rrmon.aggregate.rolling_rr``). Paper §III-E
 aggregates a whole recording; the horizon is what makes the same rule follow a rate that
-changes during a session.
+changes during a session. Each window update also carries the rate a medic counting
+the last minute would count (``rr_60s_bpm``, ``rr_60s``: ``rrmon.aggregate.minute_rate``,
+the function the report uses) and ``respiratory_distress`` (``rrmon.triage``).
 
 Updates are dictionaries (``kind`` = ``window``; source events, breathing events (an
 apnea or hypopnea the moment it is confirmed, and again when breathing resumes) and
@@ -24,8 +26,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
-from rrmon.aggregate import WindowLog, decide_status, rolling_rr
-from rrmon.breathing import Event
+from rrmon.aggregate import MINUTE_S, WindowLog, decide_status, minute_rate, rolling_rr
+from rrmon.breathing import ABSENT, Event
 from rrmon.config import Modality, Profile
 from rrmon.engine import Engine
 from rrmon.frames import Frame
@@ -35,6 +37,7 @@ from rrmon.report import build_report
 from rrmon.sinks import ImageSink, Record, Sink
 from rrmon.sources import SourceEvent
 from rrmon.sources.multi import Item
+from rrmon.triage import respiratory_distress
 from rrmon.window import WindowResult
 
 EndedBy = str  # "end_of_input" | "interrupted" | "source_lost"
@@ -89,6 +92,10 @@ class Monitor:
         # accepted windows of the horizon, per person (None: the single subject)
         self._recent: dict[int | None, deque[tuple[float, WindowResult]]] = {}
         self._rates: dict[int | None, float | None] = {}  # latest rolling rate, per person
+        # the last minute of accepted windows (start, end, rate) and apneas, per person,
+        # in session seconds (``minute_rate``)
+        self._minute: dict[int | None, deque[tuple[float, float, float]]] = {}
+        self._apneas: dict[int | None, dict[int, tuple[float, float | None]]] = {}
         self._lost: list[list[float]] = []  # [start, end] session seconds; end inf while lost
 
     @property
@@ -162,6 +169,7 @@ class Monitor:
         seg.log.add(w)
         rolling, n = rolling_rr(recent, end, self.horizon_s)
         self._rates[w.person_id] = rolling
+        minute_fields = self._minute_fields(w, off, end)
         primary = seg.engine.subject
         if primary is None or w.person_id == primary.track_id:
             self.rolling = rolling
@@ -177,12 +185,34 @@ class Monitor:
             "rolling_rr_bpm": rounded(rolling, 2),
             "rolling_windows": n,
             "horizon_s": self.horizon_s,
+            **minute_fields,
             "status": self._status(w, rolling, seg.engine, start, end),
         }
         self._emit(rec)
         for e in w.events:
             self._breathing_event(e, off, end, w.person_id)
         return rec
+
+    def _minute_fields(self, w: WindowResult, offset: float, end: float) -> Record:
+        """``rr_60s_bpm``, ``rr_60s`` and ``respiratory_distress`` after window ``w``."""
+        spans = self._minute.setdefault(w.person_id, deque())
+        if w.accepted and w.rr_bpm is not None:
+            spans.append((w.start_s + offset, end, w.rr_bpm))
+        while spans and spans[0][1] <= end - MINUTE_S:
+            spans.popleft()
+        apneas = self._apneas.setdefault(w.person_id, {})
+        for e in w.events:
+            if e.type == "apnea":
+                apneas[e.id] = (e.start_s + offset, None if e.end_s is None else e.end_s + offset)
+        for k in [k for k, (_, b) in apneas.items() if b is not None and b <= end - MINUTE_S]:
+            del apneas[k]
+        minute = minute_rate(spans, apneas.values(), end)
+        breathing = ABSENT if any(b is None for _, b in apneas.values()) else w.breathing
+        return {
+            "rr_60s_bpm": rounded(minute.rr_bpm, 2),
+            "rr_60s": minute.to_dict(),
+            "respiratory_distress": respiratory_distress(breathing, minute),
+        }
 
     def _breathing_event(
         self, e: Event, offset: float, now_s: float, person_id: int | None = None
