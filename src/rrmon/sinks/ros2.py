@@ -7,7 +7,9 @@ Under ``<namespace>`` (``/rrmon`` by default):
 * ``status``: every record (windows, events, modality switches) as JSON in
   ``std_msgs/msg/String``;
 * ``events``: the ``event`` records only (source lost and resumed; apnea and other
-  alarms as they are added), as JSON in ``std_msgs/msg/String``.
+  alarms as they are added), as JSON in ``std_msgs/msg/String``;
+* ``casualty_reports``: with casualty reports on, each report (``rrmon.sinks.casualty``)
+  as JSON in ``std_msgs/msg/String``, made on the first one (``publish_report``).
 
 ``open_publisher(namespace, transport)`` builds the sink for ``rclpy`` (``Ros2Publisher``,
 a ROS 2 node) or ``dds`` (``DdsPublisher``, ``cyclonedds`` with ROS 2's conventions, see
@@ -24,6 +26,7 @@ from rrmon.sinks import Record
 from rrmon.sources.ros2 import RELIABLE_DEPTH, Transport, require_rclpy, resolve_transport
 
 TOPICS = ("rr_bpm", "status", "events")
+REPORT_TOPIC = "casualty_reports"
 ACK_S = 1.0
 
 
@@ -62,6 +65,14 @@ class Ros2Publisher:
         self._rr = self._node.create_publisher(Float32, f"{ns}/rr_bpm", RELIABLE_DEPTH)
         self._status = self._node.create_publisher(String, f"{ns}/status", RELIABLE_DEPTH)
         self._events = self._node.create_publisher(String, f"{ns}/events", RELIABLE_DEPTH)
+        self._reports: Any = None
+
+    def publish_report(self, text: str) -> None:
+        """One casualty report (JSON) on ``casualty_reports``."""
+        if self._reports is None:
+            topic = f"{namespace_prefix(self.namespace)}/{REPORT_TOPIC}"
+            self._reports = self._node.create_publisher(self._string, topic, RELIABLE_DEPTH)
+        self._reports.publish(self._string(data=text))
 
     def emit(self, record: Record) -> None:
         rr, status, event = payloads(record)
@@ -97,9 +108,17 @@ class DdsPublisher:
         def writer(name: str, cls: type) -> Any:
             return DataWriter(dp, Topic(dp, dds_topic(f"{ns}/{name}"), cls), qos=qos)
 
+        self._writer = writer
         self._rr = writer("rr_bpm", Float32_)
         self._status = writer("status", String_)
         self._events = writer("events", String_)
+        self._reports: Any = None
+
+    def publish_report(self, text: str) -> None:
+        """One casualty report (JSON) on ``casualty_reports``."""
+        if self._reports is None:
+            self._reports = self._writer(REPORT_TOPIC, self._string)
+        self._reports.write(self._string(text))
 
     def emit(self, record: Record) -> None:
         rr, status, event = payloads(record)
@@ -113,10 +132,10 @@ class DdsPublisher:
         """Give reliable readers up to ``ACK_S`` to acknowledge, then drop the writers."""
         from cyclonedds.util import duration
 
-        for w in (self._rr, self._status, self._events):
+        for w in (self._rr, self._status, self._events, self._reports):
             if w is not None:
                 w.wait_for_acks(duration(seconds=ACK_S))
-        self._rr = self._status = self._events = None  # the writers are deleted with them
+        self._rr = self._status = self._events = self._reports = None  # deleted with them
 
 
 def open_publisher(

@@ -1,0 +1,289 @@
+"""Casualty reports from the monitor's updates, delivered without loss (beyond the paper).
+
+``CasualtyReporter`` is a sink: from each window update it builds the casualty's report
+(``rrmon.casualty``) and hands it on when the casualty is first assessed and whenever a
+reported value changes. Where it goes:
+
+* ``--casualty-reports FILE.jsonl``: one report per line, flushed (``JsonlSink``);
+* a ROS 2 topic, ``<namespace>/casualty_reports``, JSON in ``std_msgs/String``, over the
+  publisher the monitor already has (``rrmon.sinks.ros2``, rclpy or DDS);
+* ``--report-url URL``: ``HttpDelivery``, a POST per report with the bearer token of
+  ``--report-token-file``.
+
+HTTP delivery goes through an on-disk ``Outbox``: a report is written there (atomically)
+before it is sent and leaves only once the endpoint acknowledged it (2xx), so a report
+survives an endpoint that is down, slow or refusing, and a restart of rrmon: the next
+session replays what is left, oldest first. A sender thread retries with exponential
+back-off (``Retry-After`` honoured, capped). Each report carries an ``Idempotency-Key``
+header, the same on every try: an acknowledged report is recorded in the outbox's ledger
+before its file goes and is never sent again; the one case where the same report can
+arrive twice is a report the endpoint took but whose answer never came back (rrmon
+killed, or the answer lost, mid-send), and that second copy has the same key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import random
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+from rrmon.atomic import atomic_write_text
+from rrmon.casualty import SINGLE_SUBJECT_ID, Location, casualty_report, validate_report
+from rrmon.errors import UsageError
+from rrmon.sinks import Record
+
+log = logging.getLogger(__name__)
+
+TIMEOUT_S = 5.0  # one request's connect/read/write limit
+BACKOFF_S = (0.5, 30.0)  # first retry delay, and the most it doubles to
+FLUSH_S = 10.0  # at the end of a session, how long to wait for the outbox to empty
+REJECTED = frozenset({400, 413, 415, 422})  # the endpoint will never take this report
+DUPLICATE = 409  # it has this key already: acknowledged
+
+
+class Delivery(Protocol):
+    """Where casualty reports go."""
+
+    def send(self, report: dict[str, Any]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class CasualtyReporter:
+    """A sink that turns window updates into casualty reports on change (module doc)."""
+
+    def __init__(
+        self,
+        deliveries: Sequence[Delivery],
+        *,
+        location: Location | None = None,
+        drone_id: int | None = None,
+    ) -> None:
+        self.deliveries = list(deliveries)
+        self.location, self.drone_id = location, drone_id
+        self.reports = 0
+        self._last: dict[int, tuple[Any, ...]] = {}
+
+    def emit(self, record: Record) -> None:
+        if record.get("kind") != "window":
+            return
+        cid = record.get("person_id", SINGLE_SUBJECT_ID)
+        minute = record.get("rr_60s") or {}
+        report = casualty_report(
+            cid,
+            rr_bpm=record.get("rr_60s_bpm"),
+            t_s=minute.get("t_s", record["t_s"]),
+            observed_from_s=minute.get("observed_from_s"),
+            distress=record.get("respiratory_distress"),
+            location=self.location,
+            drone_id=self.drone_id,
+        )
+        if report is None:
+            return
+        values = tuple(report.get(k) for k in ("vitals", "injuries", "location"))
+        if self._last.get(cid) == values:
+            return
+        self._last[cid] = values
+        validate_report(report)
+        self.reports += 1
+        for d in self.deliveries:
+            d.send(report)
+
+    def close(self) -> None:
+        for d in self.deliveries:
+            d.close()
+
+
+class TopicDelivery:
+    """Reports as JSON on the ROS 2 publisher's ``casualty_reports`` topic."""
+
+    def __init__(self, publisher: Any) -> None:
+        self.publisher = publisher
+
+    def send(self, report: dict[str, Any]) -> None:
+        self.publisher.publish_report(json.dumps(report, allow_nan=False))
+
+    def close(self) -> None:
+        """The publisher is the monitor's own sink, closed with it."""
+
+
+class Outbox:
+    """Reports not yet acknowledged: one file each in ``folder``, oldest first.
+
+    ``put`` writes ``<sequence>-<digest>.json`` atomically; the name is the report's
+    idempotency key. ``done`` appends the key to ``sent.log`` (flushed to disk) before
+    it removes the file, so a restart never re-sends an acknowledged report.
+    """
+
+    LEDGER = "sent.log"
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UsageError(f"report outbox {self.folder}: {exc.strerror or exc}") from None
+        self._lock = threading.Lock()
+        ledger = self.folder / self.LEDGER
+        sent = ledger.read_text(encoding="utf-8").split() if ledger.is_file() else []
+        acked = set(sent)
+        for p in self.pending():
+            if p.stem in acked:  # acknowledged, then rrmon stopped before removing it
+                p.unlink()
+        keys = [p.stem for p in self.pending()] + sent[-1:]
+        self._seq = max((int(k.split("-")[0]) for k in keys), default=0)
+        atomic_write_text(ledger, "".join(f"{k}\n" for k in sent[-1:]))  # the last, for _seq
+
+    def put(self, report: dict[str, Any]) -> str:
+        """Keep ``report`` until ``done``; returns its key."""
+        text = json.dumps(report, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        with self._lock:
+            self._seq += 1
+            key = f"{self._seq:010d}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+            atomic_write_text(self.folder / f"{key}.json", text)
+        return key
+
+    def pending(self) -> list[Path]:
+        """The reports waiting, oldest first (temporary files of ``put`` excluded)."""
+        return sorted(self.folder.glob("[0-9]*.json"))
+
+    def done(self, path: Path) -> None:
+        """``path`` was acknowledged: record it, then remove it."""
+        with self._lock, open(self.folder / self.LEDGER, "a", encoding="utf-8") as fh:
+            fh.write(path.stem + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        path.unlink(missing_ok=True)
+
+    def reject(self, path: Path) -> Path:
+        """The endpoint will never take ``path``: kept under ``rejected/``, not resent."""
+        target = self.folder / "rejected" / path.name
+        target.parent.mkdir(exist_ok=True)
+        os.replace(path, target)
+        return target
+
+
+def read_token(path: Path) -> str:
+    """The bearer token in ``--report-token-file`` (whitespace around it dropped)."""
+    try:
+        token = Path(path).read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"--report-token-file {path}: {getattr(exc, 'strerror', exc)}") from None
+    if not token or any(c.isspace() for c in token):
+        raise UsageError(f"--report-token-file {path}: expected one token, no spaces")
+    return token
+
+
+def default_outbox(url: str) -> Path:
+    """Where the outbox of ``url`` lives unless ``--report-outbox`` says: one per URL
+    under ``$XDG_STATE_HOME/rrmon/outbox`` (``~/.local/state``), so a restart finds it."""
+    state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state")
+    return state / "rrmon" / "outbox" / hashlib.sha256(url.encode()).hexdigest()[:12]
+
+
+class HttpDelivery:
+    """POST each report to ``url`` through ``outbox`` from a sender thread (module doc)."""
+
+    def __init__(
+        self,
+        url: str,
+        token: str,
+        outbox: Outbox,
+        *,
+        timeout_s: float = TIMEOUT_S,
+        backoff_s: tuple[float, float] = BACKOFF_S,
+        flush_s: float = FLUSH_S,
+    ) -> None:
+        if not url.startswith(("http://", "https://")):
+            raise UsageError(f"--report-url {url!r}: expected an http:// or https:// URL")
+        self.url, self.outbox = url, outbox
+        self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+        self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s
+        self.sent = 0
+        self.rejected: list[str] = []
+        self.last_error: str | None = None
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="rrmon-report-sender", daemon=True)
+        self._thread.start()
+
+    def send(self, report: dict[str, Any]) -> None:
+        self.outbox.put(report)
+        self._wake.set()
+
+    def _run(self) -> None:
+        import httpx
+
+        delay = self.backoff_s[0]
+        with httpx.Client(timeout=self.timeout_s, headers=self._headers) as client:
+            while not self._stop.is_set():
+                self._wake.clear()
+                pending = self.outbox.pending()
+                if not pending:
+                    self._wake.wait(1.0)
+                    continue
+                path = pending[0]
+                outcome, retry_after = self._post(client, path)
+                if outcome == "sent":
+                    self.outbox.done(path)
+                    self.sent += 1
+                    delay = self.backoff_s[0]
+                elif outcome == "rejected":
+                    self.rejected.append(str(self.outbox.reject(path)))
+                else:
+                    wait = retry_after if retry_after is not None else delay
+                    self._stop.wait(min(wait, self.backoff_s[1]) * random.uniform(0.8, 1.0))
+                    delay = min(2 * delay, self.backoff_s[1])
+
+    def _post(self, client: Any, path: Path) -> tuple[str, float | None]:
+        """One try: ``sent``, ``rejected`` or ``retry`` (with the endpoint's Retry-After)."""
+        import httpx
+
+        try:
+            body = path.read_bytes()
+        except FileNotFoundError:  # another sender on the same outbox took it
+            return "sent", None
+        try:
+            r = client.post(self.url, content=body, headers={"Idempotency-Key": path.stem})
+        except httpx.HTTPError as exc:
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return "retry", None
+        if 200 <= r.status_code < 300 or r.status_code == DUPLICATE:
+            return "sent", None
+        self.last_error = f"HTTP {r.status_code}"
+        if r.status_code in REJECTED:
+            log.warning("%s rejected report %s (HTTP %d)", self.url, path.stem, r.status_code)
+            return "rejected", None
+        try:
+            retry_after = float(r.headers.get("Retry-After", ""))
+        except ValueError:
+            retry_after = None
+        return "retry", retry_after
+
+    def close(self) -> None:
+        """Give the outbox up to ``flush_s`` to empty, then stop; the rest waits on disk."""
+        deadline = time.monotonic() + self.flush_s
+        self._wake.set()
+        while self.outbox.pending() and time.monotonic() < deadline and self._thread.is_alive():
+            time.sleep(0.05)
+        self._stop.set()
+        self._wake.set()
+        self._thread.join(timeout=self.timeout_s + 1.0)
+
+    def describe(self) -> dict[str, Any]:
+        """The report's ``casualty_reports.http`` field."""
+        return {
+            "url": self.url,
+            "outbox": str(self.outbox.folder),
+            "sent": self.sent,
+            "pending": len(self.outbox.pending()),
+            "rejected": self.rejected,
+            "last_error": self.last_error,
+        }

@@ -1,0 +1,297 @@
+"""Delivering casualty reports: the outbox, HTTP through drops, delays, refusals, downtime
+and a kill mid-send, and the ROS 2 topic. Every server is on 127.0.0.1; every loop and
+wait is bounded."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import pytest
+
+from rrmon.errors import UsageError
+from rrmon.sinks.casualty import CasualtyReporter, HttpDelivery, Outbox, read_token
+
+TOKEN = "s3cret-token"
+
+
+def _report(cid: int, rr: int) -> dict:
+    return {
+        "casualty_id": cid,
+        "observation_start": 1.0,
+        "observation_end": 61.0,
+        "assessment_time": 61.0,
+        "vitals": {"respiration_rate": rr},
+    }
+
+
+def _wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(0.05)
+
+
+class Endpoint:
+    """A report endpoint on 127.0.0.1 that misbehaves on cue.
+
+    ``script`` gives the behaviour of successive requests (then ``ok``): ``drop`` closes
+    the connection unanswered, ``delay`` stores the report but answers after the client
+    gave up, ``refuse`` answers 503 with Retry-After, ``hold`` stores it and answers
+    only when ``release`` is set. ``stored`` keeps each idempotency key once, as a
+    server that honours the key would; ``received`` every try.
+    """
+
+    def __init__(self, script: list[str] | None = None, port: int = 0) -> None:
+        self.script = list(script or [])
+        self.received: list[str] = []
+        self.stored: dict[str, dict] = {}
+        self.release = threading.Event()
+        self.holding = threading.Event()
+        self.lock = threading.Lock()
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args: object) -> None:
+                pass
+
+            def do_POST(self) -> None:  # noqa: N802 (http.server's name)
+                body = self.rfile.read(int(self.headers["Content-Length"]))
+                if self.headers.get("Authorization") != f"Bearer {TOKEN}":
+                    self.send_response(401)
+                    self.end_headers()
+                    return
+                key = self.headers["Idempotency-Key"]
+                with outer.lock:
+                    outer.received.append(key)
+                    act = outer.script.pop(0) if outer.script else "ok"
+                if act == "drop":
+                    self.close_connection = True
+                    self.connection.close()
+                    return
+                if act == "refuse":
+                    self.send_response(503)
+                    self.send_header("Retry-After", "0.2")
+                    self.end_headers()
+                    return
+                with outer.lock:
+                    outer.stored.setdefault(key, json.loads(body))
+                if act == "delay":
+                    time.sleep(1.0)  # the client's time-out is 0.3 s
+                if act == "hold":
+                    outer.holding.set()
+                    outer.release.wait(30)
+                self.send_response(200)
+                self.end_headers()
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+        self.server.daemon_threads = True
+        self.port = self.server.server_address[1]
+        self.url = f"http://127.0.0.1:{self.port}/reports"
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.release.set()
+        self.server.shutdown()
+        self.server.server_close()
+
+
+@pytest.fixture
+def endpoints() -> Iterator[list[Endpoint]]:
+    started: list[Endpoint] = []
+    yield started
+    for e in started:
+        e.stop()
+
+
+def _delivery(url: str, folder: Path, **kw: object) -> HttpDelivery:
+    kw = {"timeout_s": 0.3, "backoff_s": (0.05, 0.4), "flush_s": 20.0} | kw
+    return HttpDelivery(url, TOKEN, Outbox(folder), **kw)  # type: ignore[arg-type]
+
+
+def test_outbox_keeps_order_and_forgets_only_what_was_acknowledged(tmp_path: Path) -> None:
+    box = Outbox(tmp_path)
+    keys = [box.put(_report(1, rr)) for rr in (10, 11, 12)]
+    assert [p.stem for p in box.pending()] == keys == sorted(keys)
+    box.done(box.pending()[0])
+    # rrmon stopped after recording the second as sent but before removing its file
+    with open(tmp_path / Outbox.LEDGER, "a") as fh:
+        fh.write(keys[1] + "\n")
+    again = Outbox(tmp_path)
+    assert [p.stem for p in again.pending()] == [keys[2]]
+    assert json.loads(again.pending()[0].read_text())["vitals"]["respiration_rate"] == 12
+    later = again.put(_report(1, 13))
+    assert later > keys[2]  # sequence numbers go on across restarts
+
+
+def test_every_report_arrives_once_through_drops_delays_and_refusals(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    ep = Endpoint(["drop", "refuse", "delay", "ok", "drop", "refuse", "refuse"])
+    endpoints.append(ep)
+    http = _delivery(ep.url, tmp_path / "outbox")
+    for rr in range(10, 16):
+        http.send(_report(2, rr))
+    http.close()
+    assert http.outbox.pending() == [] and http.sent == 6 and http.rejected == []
+    rates = [r["vitals"]["respiration_rate"] for r in ep.stored.values()]
+    assert rates == list(range(10, 16))  # each once, in order
+    assert len(ep.received) > 6  # retried: the dropped, refused and timed-out tries
+    assert len(set(ep.received)) == 6
+
+
+def test_a_wrong_token_is_retried_not_dropped_and_bad_reports_are_set_aside(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    ep = Endpoint()
+    endpoints.append(ep)
+    wrong = HttpDelivery(ep.url, "nope", Outbox(tmp_path / "o"), timeout_s=0.3, flush_s=0.5)
+    wrong.send(_report(1, 12))
+    wrong.close()
+    assert len(wrong.outbox.pending()) == 1 and wrong.last_error == "HTTP 401"
+    assert ep.stored == {}
+    fixed = _delivery(ep.url, tmp_path / "o")  # the next session, with the right token
+    fixed.close()
+    assert fixed.outbox.pending() == [] and len(ep.stored) == 1
+
+
+CHILD = """
+import sys, time
+from pathlib import Path
+from rrmon.sinks.casualty import HttpDelivery, Outbox
+url, folder, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+http = HttpDelivery(url, "{token}", Outbox(folder), timeout_s=0.5, backoff_s=(0.05, 0.5),
+                    flush_s=60.0)
+for rr in range(10, 10 + n):
+    http.send({{"casualty_id": 4, "observation_start": 1.0, "observation_end": 61.0,
+               "assessment_time": 61.0, "vitals": {{"respiration_rate": rr}}}})
+http.close()
+print("sent", http.sent, "pending", len(http.outbox.pending()), flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_killed_mid_send_and_restarted_while_the_endpoint_was_down_loses_nothing(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    folder = tmp_path / "outbox"
+    ep = Endpoint(["ok", "ok", "hold"])  # the third report is taken, its answer withheld
+    endpoints.append(ep)
+    code = CHILD.format(token=TOKEN)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    first = subprocess.Popen(
+        [sys.executable, "-c", code, ep.url, str(folder), "5"], env=env, stdout=subprocess.PIPE
+    )
+    try:
+        assert ep.holding.wait(60), "the third report never reached the endpoint"
+        first.send_signal(signal.SIGKILL)  # rrmon dies mid-send
+        first.wait(timeout=30)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert len(ep.stored) == 3
+    held = ep.received[-1]
+    assert held in {p.stem for p in Outbox(folder).pending()}  # never acknowledged: kept
+    port = ep.port
+    ep.stop()  # the endpoint goes down; rrmon restarts while it is down
+    second = subprocess.Popen(
+        [sys.executable, "-c", code, f"http://127.0.0.1:{port}/reports", str(folder), "0"],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(2.0)  # refused connections, retried with back-off
+        back = Endpoint(port=port)
+        back.stored = dict(ep.stored)  # the same endpoint, its stored reports kept
+        endpoints.append(back)
+        out, _ = second.communicate(timeout=120)
+    finally:
+        if second.poll() is None:
+            second.kill()
+    assert "pending 0" in out
+    rates = [r["vitals"]["respiration_rate"] for r in back.stored.values()]
+    assert rates == [10, 11, 12, 13, 14]  # nothing lost, nothing stored twice
+    # only the report whose answer was lost in the kill was sent again, with its key
+    assert held in back.received
+    assert not set(back.received) & (set(ep.received) - {held})
+    assert len(back.received) == len(set(back.received))
+
+
+def test_reporter_sends_first_assessment_and_changes_only() -> None:
+    got: list[dict] = []
+
+    class Keep:
+        def send(self, report: dict) -> None:
+            got.append(report)
+
+        def close(self) -> None:
+            pass
+
+    rep = CasualtyReporter([Keep()], drone_id=1)
+
+    def window(pid: int | None, t: float, rr: float | None, distress: bool | None) -> dict:
+        rec = {"kind": "window", "t_s": t, "rr_60s_bpm": rr, "respiratory_distress": distress}
+        rec["rr_60s"] = {"t_s": t, "observed_from_s": max(0.0, t - 60)}
+        return rec | ({} if pid is None else {"person_id": pid})
+
+    rep.emit(window(1, 20.0, None, None))  # not assessed yet: nothing
+    rep.emit(window(1, 30.0, 15.2, False))  # first assessment
+    rep.emit(window(1, 35.0, 14.8, False))  # still 15
+    rep.emit(window(2, 35.0, 31.0, True))  # another casualty
+    rep.emit(window(1, 40.0, 16.4, False))  # 16: a change
+    rep.emit({"kind": "event", "event": "apnea", "t_s": 41.0})
+    rep.emit(window(None, 45.0, 12.0, False))  # the single subject
+    assert [(r["casualty_id"], r["vitals"]["respiration_rate"]) for r in got] == [
+        (1, 15),
+        (2, 31),
+        (1, 16),
+        (0, 12),
+    ]
+    assert got[0]["assessment_time"] == 30.0 and got[1]["injuries"] == {
+        "respiratory_distress": True
+    }
+    assert all(r["drone_id"] == 1 for r in got) and rep.reports == 4
+
+
+def test_token_file(tmp_path: Path) -> None:
+    (tmp_path / "t").write_text(f"  {TOKEN}\n")
+    assert read_token(tmp_path / "t") == TOKEN
+    (tmp_path / "e").write_text("\n")
+    with pytest.raises(UsageError, match="--report-token-file"):
+        read_token(tmp_path / "e")
+    with pytest.raises(UsageError, match="--report-token-file"):
+        read_token(tmp_path / "missing")
+    with pytest.raises(UsageError, match="--report-url"):
+        HttpDelivery("ftp://x", TOKEN, Outbox(tmp_path / "o"))
+
+
+def test_reports_on_the_ros2_topic_over_dds(tmp_path: Path, monkeypatch) -> None:
+    from dds_peer import loopback_env
+    from test_dds import _reader
+
+    from rrmon.sinks.casualty import TopicDelivery
+    from rrmon.sinks.ros2 import open_publisher
+    from rrmon.sources.ros2_types import String_
+
+    for key, value in loopback_env(tmp_path).items():
+        monkeypatch.setenv(key, value)
+    reader = _reader("/rrmon/casualty_reports", String_)
+    pub = open_publisher("/rrmon", "dds")
+    topic = TopicDelivery(pub)
+    topic.send(_report(3, 18))  # the first report makes the writer
+    _wait_for(lambda: pub._reports.get_publication_matched_status().current_count == 1, 10, "match")
+    topic.send(_report(3, 19))
+    pub.close()
+    got = [json.loads(s.data) for s in reader.take(N=10)]  # type: ignore[attr-defined]
+    assert got[-1] == _report(3, 19)
