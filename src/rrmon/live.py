@@ -34,7 +34,7 @@ from rrmon.frames import Frame
 from rrmon.jsonfmt import rounded
 from rrmon.modality import ModalitySwitcher, Switch
 from rrmon.report import build_report
-from rrmon.sinks import ImageSink, Record, Sink
+from rrmon.sinks import ImageSink, Record, RegionSink, Sink
 from rrmon.sources import SourceEvent
 from rrmon.sources.multi import Item
 from rrmon.triage import respiratory_distress
@@ -143,6 +143,8 @@ class Monitor:
         rois = [s.roi for s in subjects]
         img = draw_roi(frame.rgb(), rois[0], None, self.profile.signal, keep=rois, labels=labels)
         for sink in sinks:
+            if isinstance(sink, RegionSink):
+                sink.regions(self.t_s, {s.track_id: s.roi for s in subjects})
             sink.image(self.t_s, img)
 
     def _switch(self, switch: Switch) -> None:

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 if TYPE_CHECKING:
     import numpy as np
 
+    from rrmon.frames import Box
+
 Record = dict[str, Any]
 
 
@@ -33,3 +35,11 @@ class ImageSink(Protocol):
         ...
 
     def image(self, t_s: float, rgb: np.ndarray) -> bool: ...
+
+
+@runtime_checkable
+class RegionSink(Protocol):
+    """An image sink that also wants where each person's chest ROI is in the overlay
+    (the casualty board's thumbnails); told just before each ``image``."""
+
+    def regions(self, t_s: float, boxes: dict[int | None, Box]) -> None: ...

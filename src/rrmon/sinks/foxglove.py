@@ -81,7 +81,7 @@ EVENT_SCHEMA: dict[str, Any] = {
 }
 
 
-def parse_endpoint(text: str) -> tuple[str, int]:
+def parse_endpoint(text: str, option: str = "--foxglove") -> tuple[str, int]:
     """``8765`` → (127.0.0.1, 8765); ``0.0.0.0:8765``, ``[::1]:8765`` → that host."""
     host, sep, port = text.rpartition(":")
     if not sep:
@@ -89,7 +89,7 @@ def parse_endpoint(text: str) -> tuple[str, int]:
     elif host.startswith("[") and host.endswith("]"):
         host = host[1:-1]
     if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UsageError(f"--foxglove {text}: give [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
+        raise UsageError(f"{option} {text}: give [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
     return host, int(port)
 
 
