@@ -295,3 +295,31 @@ def test_reports_on_the_ros2_topic_over_dds(tmp_path: Path, monkeypatch) -> None
     pub.close()
     got = [json.loads(s.data) for s in reader.take(N=10)]  # type: ignore[attr-defined]
     assert got[-1] == _report(3, 19)
+
+
+@pytest.mark.slow
+def test_monitor_writes_posts_and_keeps_the_same_reports(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    from rrmon.casualty import report_errors
+
+    video = tmp_path / "three.mp4"
+    sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--people", "3"]
+    sim += ["--resolution", "640x360", "--fps", "10", "--duration", "45"]
+    subprocess.run(sim, check=True, capture_output=True, timeout=600)
+    ep = Endpoint(["refuse", "drop"])
+    endpoints.append(ep)
+    (tmp_path / "token").write_text(TOKEN + "\n")
+    lines = tmp_path / "reports.jsonl"
+    cmd = [sys.executable, "-m", "rrmon", "monitor", str(video), "--people", "all", "-q"]
+    cmd += ["--casualty-reports", str(lines), "--location", "48.1,11.5", "--system", "1"]
+    cmd += ["--report-url", ep.url, "--report-token-file", str(tmp_path / "token")]
+    cmd += ["--report-outbox", str(tmp_path / "outbox"), "--json", str(tmp_path / "r.json")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    written = [json.loads(line) for line in lines.read_text().splitlines()]
+    assert {r["casualty_id"] for r in written} == {1, 2, 3}
+    assert all(report_errors(r) == [] for r in written)
+    assert list(ep.stored.values()) == written  # the same reports, in order, each once
+    summary = json.loads((tmp_path / "r.json").read_text())["casualty_reports"]
+    assert summary["reports"] == len(written) and summary["http"]["pending"] == 0

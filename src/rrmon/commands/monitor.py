@@ -5,8 +5,11 @@ appends it to ``--jsonl``, for ROS 2 publishes it (``rrmon.sinks.ros2``, over rc
 DDS) and with ``--foxglove`` / ``--mcap`` serves or records it for Foxglove
 (``rrmon.sinks.foxglove``); Ctrl-C ends the session with a summary and the report
 ``rrmon analyze`` writes (``--out``, ``--json``). See ``rrmon.live`` for the update
-records and ``rrmon.sources`` for the SOURCE forms. Nothing listens on a port unless
-``--foxglove`` is given.
+records and ``rrmon.sources`` for the SOURCE forms. Casualty reports in the DARPA Triage
+Challenge's layout go to ``--casualty-reports``, ``--report-url`` and, when publishing,
+ROS 2 (``rrmon.sinks.casualty``); ``--board`` serves the casualty board
+(``rrmon.board``). Nothing listens on a port unless ``--foxglove`` or ``--board`` is
+given.
 """
 
 from __future__ import annotations
@@ -126,11 +129,43 @@ def monitor_command(
     ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
+    casualty_reports: Path = typer.Option(
+        None,
+        "--casualty-reports",
+        help="Write casualty reports (DARPA Triage Challenge layout) here, one JSON per line.",
+    ),
+    location: str = typer.Option(
+        None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
+    ),
+    system: int = typer.Option(
+        None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
+    ),
+    report_url: str = typer.Option(
+        None, "--report-url", help="POST each casualty report to this URL (needs a token)."
+    ),
+    report_token_file: Path = typer.Option(
+        None, "--report-token-file", help="File holding the --report-url bearer token."
+    ),
+    report_outbox: Path = typer.Option(
+        None,
+        "--report-outbox",
+        help="Folder of reports not yet acknowledged [~/.local/state/rrmon/outbox/…].",
+    ),
+    board: str = typer.Option(
+        None,
+        "--board",
+        metavar="[HOST:]PORT",
+        help="Serve the casualty board on this port (on 127.0.0.1 unless HOST).",
+    ),
+    board_token_file: Path = typer.Option(
+        None, "--board-token-file", help="File holding the board's token (needed off 127.0.0.1)."
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live table."),
 ) -> None:
     """Monitor the respiratory rate live, with an update every 5 s."""
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
+    from rrmon.casualty import parse_location
     from rrmon.commands.analyze import kept_telemetry, telemetry_context, warn
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
@@ -176,9 +211,25 @@ def monitor_command(
     transport = resolve_transport(ros2_transport) if publish else None
     ros2_options = {"ros2_transport": transport, "ros2_qos": ros2_qos}
     endpoint = parse_endpoint(foxglove) if foxglove is not None else None
+    where = parse_location(location) if location is not None else None
+    delivery = _delivery_options(report_url, report_token_file, report_outbox)
+    board_at = parse_endpoint(board, "--board") if board is not None else None
+    board_token = None
+    if board_token_file is not None:
+        from rrmon.sinks.casualty import read_token
+
+        if board_at is None:
+            raise UsageError("--board-token-file applies to --board only")
+        board_token = read_token(board_token_file, "--board-token-file")
     outputs = Outputs(
-        files={"--jsonl": jsonl, "--json": json_path, "--telemetry": telemetry, "--mcap": mcap},
-        streamed=frozenset({"--jsonl", "--mcap"}),
+        files={
+            "--jsonl": jsonl,
+            "--json": json_path,
+            "--telemetry": telemetry,
+            "--mcap": mcap,
+            "--casualty-reports": casualty_reports,
+        },
+        streamed=frozenset({"--jsonl", "--mcap", "--casualty-reports"}),
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
@@ -188,6 +239,7 @@ def monitor_command(
     started = time.time()
     jsonl_sink: JsonlSink | None = None
     fox = None
+    reporter = http = reports_sink = board_server = None
     try:
         with ExitStack() as stack:
             sources = open_inputs(req.inputs, req.source_options, stack, ros2_options)
@@ -199,11 +251,13 @@ def monitor_command(
                 jsonl_sink = JsonlSink(jsonl)
                 sinks.append(jsonl_sink)
             title = f"rrmon monitor — {merged.name}"
+            publisher = None
             if publish:
                 from rrmon.sinks.ros2 import open_publisher
 
                 assert transport is not None
-                sinks.append(open_publisher(ros_namespace or "/rrmon", transport))
+                publisher = open_publisher(ros_namespace or "/rrmon", transport)
+                sinks.append(publisher)
                 title += f"  [ROS 2 via {transport}]"
             if endpoint is not None or mcap is not None:
                 from rrmon.sinks.foxglove import FoxgloveSink
@@ -214,6 +268,37 @@ def monitor_command(
                     console.print(
                         f"Foxglove live view: {fox.url} (Open connection → Foxglove WebSocket)"
                     )
+            if casualty_reports is not None or delivery is not None:
+                from rrmon.sinks.casualty import (
+                    CasualtyReporter,
+                    FileDelivery,
+                    HttpDelivery,
+                    TopicDelivery,
+                )
+
+                deliveries: list[Any] = []
+                if casualty_reports is not None:
+                    reports_sink = FileDelivery(casualty_reports)
+                    deliveries.append(reports_sink)
+                if publisher is not None:
+                    deliveries.append(TopicDelivery(publisher))
+                if delivery is not None:
+                    http = HttpDelivery(*delivery)
+                    deliveries.append(http)
+                    pending = len(http.outbox.pending())
+                    if pending:
+                        console.print(f"casualty reports: replaying {pending} from the outbox")
+                reporter = CasualtyReporter(deliveries, location=where, drone_id=system)
+                sinks.append(reporter)
+            if board_at is not None:
+                from rrmon.board.app import BoardServer
+                from rrmon.board.state import CasualtyBoard
+
+                board_state = CasualtyBoard()
+                board_server = BoardServer(board_state, *board_at, token=board_token)
+                stack.callback(board_server.close)
+                sinks.append(board_state)
+                console.print(f"casualty board: {board_server.url}", highlight=False)
             if not quiet:
                 sinks.append(LiveDisplay(console, title))
             for sink in sinks:
@@ -248,16 +333,50 @@ def monitor_command(
     if tel is not None:
         report["telemetry"] = tel.summary()
         csv = Path(tel.path) if out else None
+    if reporter is not None:
+        report["casualty_reports"] = {
+            "reports": reporter.reports,
+            "file": str(casualty_reports) if casualty_reports is not None else None,
+            "http": http.describe() if http is not None else None,
+        }
+        if reports_sink is not None and reports_sink.error:
+            report["warnings"].append(reports_sink.error)
+    if board_server is not None:
+        report["board"] = {"url": board_server.url, "token": board_server.token is not None}
     jsonl_error = jsonl_sink.error if jsonl_sink is not None else None
     if jsonl_error:
         report["warnings"].append(jsonl_error)
     _summary(report)  # the result first: it is shown even if it cannot be written
+    if http is not None and report["casualty_reports"]["http"]["pending"]:
+        h = report["casualty_reports"]["http"]
+        console.print(
+            f"[yellow]casualty reports: {h['pending']} not yet acknowledged by {h['url']}, "
+            f"kept in {h['outbox']} and sent on the next start[/] ({h['last_error']})",
+            highlight=False,
+        )
     seg = monitor.segment
     written = write_outputs(report, Run(seg.engine, seg.log), out, json_path, telemetry_csv=csv)
     for p in written:
         console.print(f"wrote {p}", highlight=False)
     if jsonl_error:
         raise OutputError(jsonl_error)
+
+
+def _delivery_options(
+    url: str | None, token_file: Path | None, outbox: Path | None
+) -> tuple[str, str, Any] | None:
+    """``--report-url``, its token and its outbox, checked before the session starts."""
+    from rrmon.sinks.casualty import Outbox, default_outbox, read_token
+
+    if url is None:
+        if token_file is not None or outbox is not None:
+            raise UsageError("--report-token-file and --report-outbox apply to --report-url")
+        return None
+    if token_file is None:
+        raise UsageError("--report-url needs --report-token-file (the endpoint's token)")
+    if not url.startswith(("http://", "https://")):
+        raise UsageError(f"--report-url {url!r}: expected an http:// or https:// URL")
+    return url, read_token(token_file), Outbox(outbox or default_outbox(url))
 
 
 def register(app: typer.Typer) -> None:

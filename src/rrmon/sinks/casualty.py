@@ -38,6 +38,7 @@ from rrmon.atomic import atomic_write_text
 from rrmon.casualty import SINGLE_SUBJECT_ID, Location, casualty_report, validate_report
 from rrmon.errors import UsageError
 from rrmon.sinks import Record
+from rrmon.sinks.jsonl import JsonlSink
 
 log = logging.getLogger(__name__)
 
@@ -99,6 +100,15 @@ class CasualtyReporter:
     def close(self) -> None:
         for d in self.deliveries:
             d.close()
+
+
+class FileDelivery(JsonlSink):
+    """``--casualty-reports FILE.jsonl``: one report per line, flushed (``JsonlSink``)."""
+
+    option = "--casualty-reports"
+
+    def send(self, report: dict[str, Any]) -> None:
+        self.emit(report)
 
 
 class TopicDelivery:
@@ -170,14 +180,14 @@ class Outbox:
         return target
 
 
-def read_token(path: Path) -> str:
-    """The bearer token in ``--report-token-file`` (whitespace around it dropped)."""
+def read_token(path: Path, option: str = "--report-token-file") -> str:
+    """The token in the file of ``option`` (whitespace around it dropped)."""
     try:
         token = Path(path).read_text(encoding="utf-8").strip()
     except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"--report-token-file {path}: {getattr(exc, 'strerror', exc)}") from None
+        raise UsageError(f"{option} {path}: {getattr(exc, 'strerror', None) or exc}") from None
     if not token or any(c.isspace() for c in token):
-        raise UsageError(f"--report-token-file {path}: expected one token, no spaces")
+        raise UsageError(f"{option} {path}: expected one token, no spaces")
     return token
 
 

@@ -20,6 +20,8 @@ log = logging.getLogger(__name__)
 class JsonlSink:
     """One JSON object per line, flushed after each record (``--jsonl FILE``)."""
 
+    option = "--jsonl"  # named in the error message
+
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -35,7 +37,7 @@ class JsonlSink:
             self._fh.flush()
         except OSError as exc:
             self.error = (
-                f"--jsonl {self.path}: writing stopped after {self.records} records "
+                f"{self.option} {self.path}: writing stopped after {self.records} records "
                 f"({exc.strerror or exc}); the later updates were not written"
             )
             log.warning(self.error)
@@ -50,4 +52,4 @@ class JsonlSink:
         try:
             fh.close()
         except OSError as exc:  # the last flush can fail too
-            self.error = self.error or f"--jsonl {self.path}: {exc.strerror or exc}"
+            self.error = self.error or f"{self.option} {self.path}: {exc.strerror or exc}"
