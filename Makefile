@@ -20,6 +20,8 @@ $(STAMP): pyproject.toml
 	@# the CPU pose backend runs an ONNX export of the bundled weights: made once here
 	@# (seconds; offline) into ~/.cache/rrmon, so that no analysis or test pays for it
 	$(BIN)/python -m rrmon.pose.export
+	@# the casualty board's browser test drives Debian's chromium (Playwright, no browser download)
+	@command -v chromium >/dev/null || (command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq chromium) || echo "chromium not installed: the board's browser test will skip")
 	@touch $(STAMP)
 
 demo: $(STAMP)
