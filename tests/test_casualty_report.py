@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rrmon.casualty import (
@@ -145,3 +146,113 @@ def test_three_simulated_casualties_give_three_valid_reports(tmp_path: Path) -> 
     means = [sum(p["truth"]["rate_bpm"][t - 60 : t]) / 60 for p in truth["people"]]
     for r in reports:
         assert min(abs(r["vitals"]["respiration_rate"] - m) for m in means) < 3
+
+
+def _geo_bag(path: Path, frames=(), fixes=((1000.0, 48.1, 11.5, 520.0, 0),)) -> Path:
+    """A rosbag2 with NavSatFix ``fixes`` (stamp, lat, lon, alt, status), a CameraInfo,
+    and jpeg ``frames`` (t, rgb) on /cam/image_raw/compressed."""
+    import cv2
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from test_live_data import TYPESTORE, _stamp
+
+    T = TYPESTORE.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        fix_c = writer.add_connection("/gps/fix", "sensor_msgs/msg/NavSatFix", typestore=TYPESTORE)
+        info_c = writer.add_connection(
+            "/cam/camera_info", "sensor_msgs/msg/CameraInfo", typestore=TYPESTORE
+        )
+        img_c = writer.add_connection(
+            "/cam/image_raw/compressed", "sensor_msgs/msg/CompressedImage", typestore=TYPESTORE
+        )
+        for t, lat, lon, alt, status in fixes:
+            msg = T["sensor_msgs/msg/NavSatFix"](
+                T["std_msgs/msg/Header"](stamp=_stamp(t), frame_id="gps"),
+                T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
+                lat, lon, alt, np.zeros(9), 0,
+            )  # fmt: skip
+            writer.write(fix_c, int(t * 1e9), TYPESTORE.serialize_cdr(msg, msg.__msgtype__))
+        k = np.array([457.0, 0, 320.0, 0, 457.0, 180.0, 0, 0, 1.0])
+        roi = T["sensor_msgs/msg/RegionOfInterest"](0, 0, 0, 0, False)
+        info = T["sensor_msgs/msg/CameraInfo"](
+            T["std_msgs/msg/Header"](stamp=_stamp(1000.0), frame_id="cam"),
+            360, 640, "plumb_bob", np.zeros(5), k, np.eye(3).ravel(), np.zeros(12), 0, 0, roi,
+        )  # fmt: skip
+        writer.write(info_c, int(1000e9), TYPESTORE.serialize_cdr(info, info.__msgtype__))
+        for t, rgb in frames:
+            ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+            msg = T["sensor_msgs/msg/CompressedImage"](
+                T["std_msgs/msg/Header"](stamp=_stamp(t), frame_id="cam"), "jpeg",
+                np.frombuffer(jpg.tobytes(), np.uint8),
+            )  # fmt: skip
+            writer.write(img_c, int(t * 1e9), TYPESTORE.serialize_cdr(msg, msg.__msgtype__))
+    return path
+
+
+def test_fixes_and_intrinsics_from_a_bag(tmp_path: Path) -> None:
+    from rrmon.errors import InputError
+    from rrmon.sources.navsat import locate_people, read_geo
+
+    fixes = [
+        (1000.0, 48.1, 11.5, 520.0, 0),
+        (1005.0, 0.0, 0.0, 0.0, -1),
+        (1010.0, 48.2, 11.5, 521.0, 0),
+    ]
+    bag = _geo_bag(tmp_path / "geo", fixes=fixes)
+    geo = read_geo(bag, "/gps/fix", "/cam/camera_info")
+    assert geo.intrinsics == (457.0, 457.0, 320.0, 180.0)
+    assert [f.lat for _, f in geo.fixes] == [48.1, 48.2]  # the one without a fix is left out
+    assert geo.fix_at(1007.0).lat == 48.1 and geo.fix_at(1015.0).alt == 521.0
+    assert geo.fix_at(999.0) is None and geo.fix_at(1030.0) is None  # none yet, too old
+    # a standing person 1.7 m tall at 194 px in the middle: 4 m along a heading of 90 deg
+    where = locate_people(geo, 90.0, {1: (300, 10, 340, 204), 2: (0, 0, 9, 9)}, {1: 1012.0})
+    assert set(where) == {1}  # casualty 2 has no assessment time: no location
+    east = math.radians(where[1].lon - 11.5) * EARTH_RADIUS_M * math.cos(math.radians(48.2))
+    assert east == pytest.approx(457 * 1.7 / 194, rel=1e-3) and where[1].alt == 521.0
+    with pytest.raises(InputError, match="--fix-topic /nope"):
+        read_geo(bag, "/nope", "/cam/camera_info")
+    with pytest.raises(InputError, match="--camera-info-topic /gps/fix"):
+        read_geo(bag, "/gps/fix", "/gps/fix")
+
+
+def test_fix_topic_options_go_together(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "rrmon", "analyze", str(tmp_path / "x.mcap"), "--fix-topic", "/f"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "go together" in proc.stderr
+
+
+@pytest.mark.slow
+def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path) -> None:
+    import av
+
+    video = tmp_path / "one.mp4"
+    sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--distance", "4"]
+    sim += [
+        "--resolution",
+        "640x360",
+        "--fps",
+        "10",
+        "--duration",
+        "40",
+        "--breathing",
+        "steady:15",
+    ]
+    subprocess.run(sim, check=True, capture_output=True, timeout=600)
+    with av.open(str(video)) as container:
+        frames = [(1000.0 + i / 10, f.to_ndarray(format="rgb24"))
+                  for i, f in enumerate(container.decode(video=0))]  # fmt: skip
+    fixes = [(1000.0 + s, 48.1, 11.5, 520.0, 0) for s in range(0, 41, 2)]
+    bag = _geo_bag(tmp_path / "bag", frames, fixes)
+    out = tmp_path / "reports.json"
+    cmd = [sys.executable, "-m", "rrmon", "analyze", str(bag), "-q", "--casualty-report", str(out)]
+    cmd += ["--fix-topic", "/gps/fix", "--camera-info-topic", "/cam/camera_info", "--heading", "0"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    (report,) = json.loads(out.read_text())
+    assert report["casualty_id"] == 0 and report_errors(report) == []
+    north = math.radians(report["location"]["lat"] - 48.1) * EARTH_RADIUS_M
+    east = math.radians(report["location"]["lon"] - 11.5) * EARTH_RADIUS_M * math.cos(0.8395)
+    print(f"placed {north:.2f} m north, {east:.2f} m east; simulated 4 m north")
+    assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0
+    assert report["location"]["alt"] == 520.0

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 from importlib.resources import files
@@ -151,10 +152,15 @@ def validate_report(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def reports_from(
-    report: dict[str, Any], *, location: Location | None = None, drone_id: int | None = None
+    report: dict[str, Any],
+    *,
+    location: Location | None = None,
+    drone_id: int | None = None,
+    located: Mapping[int, Location] | None = None,
 ) -> list[dict[str, Any]]:
     """The casualty reports of an analysis report (``report.json``): one per person
-    assessed (``people`` with ``--people all``, else the single subject), validated."""
+    assessed (``people`` with ``--people all``, else the single subject), validated.
+    ``location`` is everyone's; ``located`` each casualty's own, by id."""
     people = report.get("people")
     entries = (
         [(p["id"], p) for p in people] if people is not None else [(SINGLE_SUBJECT_ID, report)]
@@ -168,7 +174,7 @@ def reports_from(
             t_s=minute.get("t_s", 0.0),
             observed_from_s=minute.get("observed_from_s"),
             distress=entry.get("respiratory_distress"),
-            location=location,
+            location=(located or {}).get(cid, location),
             drone_id=drone_id,
         )
         if r is not None:

@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
-from rrmon.errors import Interrupted
+from rrmon.errors import Interrupted, UsageError
 from rrmon.timing import StageTimer
 
 if TYPE_CHECKING:
@@ -137,6 +137,15 @@ def analyze_command(
     system: int = typer.Option(
         None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
     ),
+    fix_topic: str = typer.Option(
+        None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
+    ),
+    camera_info_topic: str = typer.Option(
+        None, "--camera-info-topic", help="Bag input: the camera's CameraInfo topic."
+    ),
+    heading: float = typer.Option(
+        None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -166,6 +175,22 @@ def analyze_command(
         source_options={"topic": topic},
     )
     where = parse_location(location) if location is not None else None
+    geo = None
+    geo_options = (fix_topic, camera_info_topic, heading)
+    if any(v is not None for v in geo_options):
+        if any(v is None for v in geo_options):
+            raise UsageError("--fix-topic, --camera-info-topic and --heading go together")
+        if casualty_report is None or where is not None:
+            raise UsageError(
+                "--fix-topic places casualties for --casualty-report; not with --location"
+            )
+        if video is None:
+            raise UsageError("--fix-topic reads the bag given as the input")
+        from rrmon.sources import split_bag_topic
+        from rrmon.sources.navsat import read_geo
+
+        bag = split_bag_topic(video)[0]
+        geo = read_geo(bag, fix_topic, camera_info_topic)  # a wrong topic fails before the run
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
         folders={"--out": (out, OUT_FILES)},
@@ -194,17 +219,38 @@ def analyze_command(
             "are unchanged"
         ) from None
     if casualty_report is not None:
-        written.append(write_casualty_reports(casualty_report, report, where, system))
+        located = _locate(geo, heading, report, result) if geo is not None else None
+        written.append(write_casualty_reports(casualty_report, report, where, system, located))
     print_written(written)
 
 
-def write_casualty_reports(path: Path, report: dict[str, Any], where: Any, system: Any) -> Path:
+def _locate(geo: Any, heading: float, report: dict[str, Any], result: Any) -> dict[int, Any]:
+    """Each casualty's location from the input bag's fixes and intrinsics and its box."""
+    from rrmon.casualty import SINGLE_SUBJECT_ID
+    from rrmon.sources.navsat import locate_people
+
+    t0 = result.engine.clock.t_first or 0.0
+    if "people" in report:
+        entries = {p["id"]: p for p in report["people"]}
+        boxes = {i: p["box"] for i, p in entries.items() if p["box"]}
+    else:
+        entries = {SINGLE_SUBJECT_ID: report}
+        subject = result.engine.subject
+        person = subject.record.person if subject is not None else None
+        boxes = {SINGLE_SUBJECT_ID: person.box} if person is not None else {}
+    at = {i: t0 + e["rr_60s"]["t_s"] for i, e in entries.items() if e.get("rr_60s")}
+    return locate_people(geo, heading, boxes, at)
+
+
+def write_casualty_reports(
+    path: Path, report: dict[str, Any], where: Any, system: Any, located: Any = None
+) -> Path:
     """``--casualty-report``: the run's casualty reports as one JSON list, atomically."""
     from rrmon.atomic import write_json
     from rrmon.casualty import reports_from
     from rrmon.errors import OutputError
 
-    reports = reports_from(report, location=where, drone_id=system)
+    reports = reports_from(report, location=where, drone_id=system, located=located)
     try:
         return write_json(path, reports)
     except OSError as exc:

@@ -327,6 +327,11 @@ def monitor_command(
     report.update(getattr(sources[monitor.segment.modality], "extra", {}))
     if transport is not None:
         report["ros2"] = _ros2_section(transport, ros2_specs, ros2_qos, ros_namespace)
+        if reporter is not None:
+            from rrmon.sinks.ros2 import REPORT_TOPIC, namespace_prefix
+
+            ns = namespace_prefix(ros_namespace or "/rrmon")
+            report["ros2"]["published"].append(f"{ns}/{REPORT_TOPIC}")
     if fox is not None:
         report["foxglove"] = fox.describe()
     csv = None
