@@ -7,13 +7,19 @@ Simulated videos (``rrmon simulate``, SPOT RGB at 640×360, 10 fps, standing at 
 * the paper's protocol (normal, 20 s hold, deep breathing), three seeds;
 * steady breathing at 16 BPM; 14 BPM with a 20 s hold at 40–60 s (in the last minute);
 * a rate slowing from 24 to 10 BPM over 90 s (a recorded-waveform CSV made here);
-* three people at once (``--people 3``: the protocol, 28 and 9 BPM), ``--people all``.
+* three people at once (``--people 3``: the protocol, 28 and 9 BPM), ``--people all``;
+* one person standing at 4 m and one at 6 m, ``--people all``.
 
 At every window end with a full minute behind it, rrmon's ``rr_60s_bpm`` (the report's
 ``rrmon.aggregate.window_minute_rate``) is compared with the simulator's per-second true
 rate averaged over the same 60 s, by the DARPA Triage Challenge scorer's rule: right when
 |error| < 3 BPM. A minute rrmon did not rate (under half of it measured) is counted
 apart, not as right. The session median ``rr_bpm`` is scored the same way for contrast.
+
+Location: for each person of the ``--people all`` videos, the range that
+``rrmon.casualty.locate_casualty`` gets from the reported box and the camera's focal
+length (the pinhole model with an assumed 1.70 m stature or 0.40 m shoulder width)
+against the simulated distance.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import numpy as np
 
 from rrmon.aggregate import MINUTE_S, window_minute_rate
 from rrmon.analysis import Request, analyze
+from rrmon.casualty import Location, locate_casualty
 from rrmon.config import Modality
 from rrmon.simulate import Scenario, crowd_scenario, simulate
 
@@ -48,18 +55,20 @@ def slowing_csv(path: Path, duration_s: float = 95.0) -> Path:
     return path
 
 
-def scenes() -> list[tuple[str, Scenario | None, int]]:
-    """(name, scenario, people) of every benchmark video."""
+def scenes() -> list[tuple[str, Scenario, bool]]:
+    """(name, scenario, analysed with ``--people all``) of every benchmark video."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    out: list[tuple[str, Scenario | None, int]] = [
-        (f"protocol_s{s}", Scenario(breathing="paper", seed=s, **SHAPE), 1) for s in (0, 1, 2)
+    out = [
+        (f"protocol_s{s}", Scenario(breathing="paper", seed=s, **SHAPE), False) for s in (0, 1, 2)
     ]
-    out.append(("steady16", Scenario(breathing="steady:16", **SHAPE), 1))
-    out.append(("hold40-60", Scenario(breathing="steady:14+hold:40-60", **SHAPE), 1))
+    out.append(("steady16", Scenario(breathing="steady:16", **SHAPE), False))
+    out.append(("hold40-60", Scenario(breathing="steady:14+hold:40-60", **SHAPE), False))
     csv = slowing_csv(CACHE / "slowing.csv")
-    out.append(("slowing", Scenario(breathing=f"file:{csv}", duration_s=90.0, **SHAPE), 1))
-    crowd = crowd_scenario(3, seed=0, duration_s=70.0, **SHAPE)
-    out.append(("three_people", crowd, 3))
+    out.append(("slowing", Scenario(breathing=f"file:{csv}", duration_s=90.0, **SHAPE), False))
+    out.append(("three_people", crowd_scenario(3, seed=0, duration_s=70.0, **SHAPE), True))
+    for d, rate in ((4.0, "steady:20"), (6.0, "steady:12")):
+        one = Scenario(breathing=rate, distance_m=d, duration_s=70.0, **SHAPE)
+        out.append((f"standing{d:g}m", one, True))
     return out
 
 
@@ -88,15 +97,26 @@ def main() -> None:
         ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
     ).stdout.strip()
     rows = []  # video, person, t, truth, rr_60s, median
-    for name, scenario, n in scenes():
+    ranges = []  # video, person, pose, simulated distance, estimated range
+    for name, scenario, people in scenes():
         path, truth = video(name, scenario)
-        overrides = {"pose": {"people": "all"}} if n > 1 else {}
+        overrides = {"pose": {"people": "all"}} if people else {}
         report, run = analyze(Request(inputs={Modality.RGB: str(path)}, overrides=overrides))
-        if n > 1:
+        if people:
             pairs = [
                 (p, run.log.for_person(r["id"]) if r else None, r)
                 for p, r in matched(report, truth)
             ]
+            cam = truth["camera"]
+            intrinsics = (cam["focal_px"], cam["focal_px"], cam["width"] / 2, cam["height"] / 2)
+            for p, _, r in pairs:
+                if r and r["box"]:
+                    x0, y0, x1, y1 = r["box"]
+                    up = y1 - y0 >= x1 - x0
+                    rng = locate_casualty(
+                        Location(0.0, 0.0), 0.0, intrinsics, r["box"], upright=up
+                    )[1]
+                    ranges.append((name, p["id"], p["pose"], p["distance_m"], rng))
         else:
             pairs = [(truth["people"][0], run.log, report)]
         for p, log, rep in pairs:
@@ -136,6 +156,15 @@ def main() -> None:
             f"{'–' if m is None else f'{round(m) - tr:+.1f}'} | "
             f"{'–' if med is None else f'{med:.1f}'} |"
             for v, p, t, tr, m, med in rows
+        ],
+        "",
+        "## Location: the pinhole range from the person's box",
+        "",
+        "| video | person | pose | simulated distance (m) | estimated range (m) | error |",
+        "|---|---|---|---|---|---|",
+        *[
+            f"| {v} | {p} | {pose} | {d:g} | {r:.2f} | {100 * (r - d) / d:+.0f} % |"
+            for v, p, pose, d, r in ranges
         ],
         "",
     ]
