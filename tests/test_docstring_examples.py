@@ -18,6 +18,9 @@ STAGES = (
     "rrmon.triage",
     "rrmon.motion_map",
     "rrmon.pose.passes",
+    "rrmon.casualty",
+    "rrmon.board.state",
+    "rrmon.sources.navsat",
 )
 
 
