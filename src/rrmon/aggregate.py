@@ -126,7 +126,7 @@ class MinuteRate:
             "measured_fraction": round(self.measured_fraction, 3),
             "apnea_s": round(self.apnea_s, 1),
             "observed_from_s": self.observed_from_s,
-            "gaps": [list(g) for g in self.gaps],
+            "gaps": [{"start_s": a, "end_s": b} for a, b in self.gaps],
         }
 
 

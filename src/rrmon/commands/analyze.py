@@ -73,6 +73,17 @@ def _rate(rr: float | None) -> str:
     return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
 
 
+def _minute(entry: dict[str, Any]) -> str:
+    """The last minute's rate and respiratory distress, as the casualty report has them."""
+    from rrmon.triage import whole_breaths
+
+    rr = entry.get("rr_60s_bpm")
+    distress = {True: "present", False: "absent", None: "unknown"}[
+        entry.get("respiratory_distress")
+    ]
+    return f"last minute: {'–' if rr is None else whole_breaths(rr)} BPM, distress {distress}"
+
+
 def _events(events: list[dict[str, Any]], indent: str) -> None:
     for e in events:
         end = f"{e['end_s']:.1f} s" if e["end_s"] is not None else "still going"
@@ -86,11 +97,13 @@ def print_breathing(report: dict[str, Any]) -> None:
     """Whether the subject breathes, each apnea or hypopnea, and with ``--people all``
     one line per person with their rate, verdict and START hint."""
     console.print(f"breathing at the end: [bold]{report['breathing']}[/]")
+    if "people" not in report:
+        console.print(_minute(report), highlight=False)
     _events(report["events"], "  ")
     for p in report.get("people", []):
         console.print(
             f"person {p['id']}: {_rate(p['rr_bpm'])}   status: {p['status']}   "
-            f"breathing: {p['breathing']}   triage: {p['triage']}",
+            f"breathing: {p['breathing']}   triage: {p['triage']}   {_minute(p)}",
             highlight=False,
         )
         _events(p["events"], "    ")
