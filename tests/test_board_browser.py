@@ -144,6 +144,15 @@ def test_a_token_guards_every_request() -> None:
         server.close()
 
 
+def test_source_events_make_no_casualty() -> None:
+    board = CasualtyBoard()
+    board.emit({"kind": "event", "event": "source_lost", "t_s": 3.0, "detail": "stalled"})
+    board.emit({"kind": "switch", "from": "rgb", "to": "nir", "t_s": 4.0})
+    assert board.snapshot()[1]["casualties"] == [] and board.version == 0
+    board.emit(_window(2, 30.0, 14.0, False, "present"))
+    assert [c["id"] for c in board.snapshot()[1]["casualties"]] == [2]
+
+
 def test_beyond_loopback_the_board_needs_a_token() -> None:
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0") and not is_loopback("10.0.0.2")

@@ -73,17 +73,15 @@ class CasualtyBoard:
 
     def emit(self, record: Record) -> None:
         kind = record.get("kind")
-        if kind not in ("window", "event"):
-            return
+        if kind != "window" and not (kind == "event" and "breathing_event" in record):
+            return  # source events and switches are no casualty's
         cid = record.get("person_id", SINGLE_SUBJECT_ID)
         with self._lock:
             card = self._card(cid)
             if kind == "window":
                 self._window(cid, card, record)
-            elif "breathing_event" in record:
-                card["events"] = [*card["events"], record["detail"]][-EVENTS_KEPT:]
             else:
-                return
+                card["events"] = [*card["events"], record["detail"]][-EVENTS_KEPT:]
             self.version += 1
 
     def _window(self, cid: int, card: dict[str, Any], record: Record) -> None:
