@@ -222,11 +222,13 @@ def test_fix_topic_options_go_together(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "go together" in proc.stderr
 
 
-@pytest.mark.slow
-def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def located_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A bag of one simulated person standing 4 m away, fixes every 2 s, CameraInfo."""
     import av
 
-    video = tmp_path / "one.mp4"
+    tmp = tmp_path_factory.mktemp("located")
+    video = tmp / "one.mp4"
     sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--distance", "4"]
     sim += [
         "--resolution",
@@ -243,16 +245,42 @@ def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path) -> None:
         frames = [(1000.0 + i / 10, f.to_ndarray(format="rgb24"))
                   for i, f in enumerate(container.decode(video=0))]  # fmt: skip
     fixes = [(1000.0 + s, 48.1, 11.5, 520.0, 0) for s in range(0, 41, 2)]
-    bag = _geo_bag(tmp_path / "bag", frames, fixes)
+    return _geo_bag(tmp / "bag", frames, fixes)
+
+
+GEO = ["--fix-topic", "/gps/fix", "--camera-info-topic", "/cam/camera_info", "--heading", "0"]
+
+
+def _north_east(report: dict) -> tuple[float, float]:
+    north = math.radians(report["location"]["lat"] - 48.1) * EARTH_RADIUS_M
+    east = math.radians(report["location"]["lon"] - 11.5) * EARTH_RADIUS_M * math.cos(0.8395)
+    return north, east
+
+
+@pytest.mark.slow
+def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path, located_bag: Path) -> None:
     out = tmp_path / "reports.json"
-    cmd = [sys.executable, "-m", "rrmon", "analyze", str(bag), "-q", "--casualty-report", str(out)]
-    cmd += ["--fix-topic", "/gps/fix", "--camera-info-topic", "/cam/camera_info", "--heading", "0"]
+    cmd = [sys.executable, "-m", "rrmon", "analyze", str(located_bag), "-q"]
+    cmd += ["--casualty-report", str(out), *GEO]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     (report,) = json.loads(out.read_text())
     assert report["casualty_id"] == 0 and report_errors(report) == []
-    north = math.radians(report["location"]["lat"] - 48.1) * EARTH_RADIUS_M
-    east = math.radians(report["location"]["lon"] - 11.5) * EARTH_RADIUS_M * math.cos(0.8395)
+    north, east = _north_east(report)
     print(f"placed {north:.2f} m north, {east:.2f} m east; simulated 4 m north")
     assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0
     assert report["location"]["alt"] == 520.0
+
+
+@pytest.mark.slow
+def test_the_monitor_places_the_casualty_from_the_bag(tmp_path: Path, located_bag: Path) -> None:
+    out = tmp_path / "reports.jsonl"
+    cmd = [sys.executable, "-m", "rrmon", "monitor", str(located_bag), "-q"]
+    cmd += ["--casualty-reports", str(out), *GEO]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    reports = [json.loads(line) for line in out.read_text().splitlines()]
+    assert reports and all(report_errors(r) == [] and "location" in r for r in reports)
+    for r in reports:
+        north, east = _north_east(r)
+        assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0

@@ -21,6 +21,7 @@ STAGES = (
     "rrmon.casualty",
     "rrmon.board.state",
     "rrmon.sources.navsat",
+    "rrmon.sinks.casualty",
 )
 
 

@@ -323,3 +323,23 @@ def test_monitor_writes_posts_and_keeps_the_same_reports(
     assert list(ep.stored.values()) == written  # the same reports, in order, each once
     summary = json.loads((tmp_path / "r.json").read_text())["casualty_reports"]
     assert summary["reports"] == len(written) and summary["http"]["pending"] == 0
+
+
+def test_reporter_reports_a_move_but_not_a_jitter() -> None:
+    from rrmon.casualty import Location
+
+    got: list[dict] = []
+
+    class Keep:
+        def send(self, report: dict) -> None:
+            got.append(report)
+
+        def close(self) -> None:
+            pass
+
+    where = iter([48.1, 48.100002, 48.10004])  # 0.22 m, then 4.4 m north
+    rep = CasualtyReporter([Keep()], locate=lambda cid, t: Location(next(where), 11.5))
+    for t in (30.0, 35.0, 40.0):
+        rec = {"kind": "window", "t_s": t, "person_id": 1, "rr_60s_bpm": 14.0}
+        rep.emit(rec | {"respiratory_distress": False, "rr_60s": {"t_s": t}})
+    assert [r["location"]["lat"] for r in got] == [48.1, 48.10004]

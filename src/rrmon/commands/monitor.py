@@ -151,6 +151,15 @@ def monitor_command(
         "--report-outbox",
         help="Folder of reports not yet acknowledged [~/.local/state/rrmon/outbox/…].",
     ),
+    fix_topic: str = typer.Option(
+        None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
+    ),
+    camera_info_topic: str = typer.Option(
+        None, "--camera-info-topic", help="Bag input: the camera's CameraInfo topic."
+    ),
+    heading: float = typer.Option(
+        None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
+    ),
     board: str = typer.Option(
         None,
         "--board",
@@ -213,6 +222,11 @@ def monitor_command(
     endpoint = parse_endpoint(foxglove) if foxglove is not None else None
     where = parse_location(location) if location is not None else None
     delivery = _delivery_options(report_url, report_token_file, report_outbox)
+    geo = None
+    if any(v is not None for v in (fix_topic, camera_info_topic, heading)):
+        if casualty_reports is None and delivery is None:
+            raise UsageError("--fix-topic places casualties for --casualty-reports or --report-url")
+        geo = _geo(source, fix_topic, camera_info_topic, heading, where)
     board_at = parse_endpoint(board, "--board") if board is not None else None
     board_token = None
     if board_token_file is not None:
@@ -288,7 +302,16 @@ def monitor_command(
                     pending = len(http.outbox.pending())
                     if pending:
                         console.print(f"casualty reports: replaying {pending} from the outbox")
-                reporter = CasualtyReporter(deliveries, location=where, drone_id=system)
+                locate = None
+                if geo is not None:
+                    assert heading is not None
+
+                    def locate(cid: int, t_s: float) -> Any:
+                        return _place(monitor, geo, heading, cid, t_s)
+
+                reporter = CasualtyReporter(
+                    deliveries, location=where, drone_id=system, locate=locate
+                )
                 sinks.append(reporter)
             if board_at is not None:
                 from rrmon.board.app import BoardServer
@@ -365,6 +388,36 @@ def monitor_command(
         console.print(f"wrote {p}", highlight=False)
     if jsonl_error:
         raise OutputError(jsonl_error)
+
+
+def _geo(source: str | None, fix: str | None, info: str | None, heading: Any, where: Any) -> Any:
+    """The input bag's fixes and intrinsics (``rrmon.sources.navsat``), read up front."""
+    from rrmon.sources import split_bag_topic
+    from rrmon.sources.navsat import read_geo
+
+    if fix is None or info is None or heading is None:
+        raise UsageError("--fix-topic, --camera-info-topic and --heading go together")
+    if where is not None:
+        raise UsageError("--fix-topic places casualties; not with --location")
+    if source is None:
+        raise UsageError("--fix-topic reads the bag given as SOURCE")
+    return read_geo(split_bag_topic(source)[0], fix, info)
+
+
+def _place(monitor: Any, geo: Any, heading: float, cid: int, t_s: float) -> Any:
+    """Where casualty ``cid`` is at session time ``t_s``: its box now, the fix then."""
+    from rrmon.casualty import SINGLE_SUBJECT_ID
+    from rrmon.sources.navsat import locate_people
+
+    engine = monitor.segment.engine
+    if engine.profile.pose.people == "all":
+        subject = next((s for s in engine.tracker.subjects() if s.track_id == cid), None)
+    else:
+        subject = engine.subject if cid == SINGLE_SUBJECT_ID else None
+    person = subject.record.person if subject is not None else None
+    if person is None or monitor.t0 is None:
+        return None
+    return locate_people(geo, heading, {cid: person.box}, {cid: monitor.t0 + t_s}).get(cid)
 
 
 def _delivery_options(

@@ -26,16 +26,23 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
 import random
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
 from rrmon.atomic import atomic_write_text
-from rrmon.casualty import SINGLE_SUBJECT_ID, Location, casualty_report, validate_report
+from rrmon.casualty import (
+    EARTH_RADIUS_M,
+    SINGLE_SUBJECT_ID,
+    Location,
+    casualty_report,
+    validate_report,
+)
 from rrmon.errors import UsageError
 from rrmon.sinks import Record
 from rrmon.sinks.jsonl import JsonlSink
@@ -47,6 +54,7 @@ BACKOFF_S = (0.5, 30.0)  # first retry delay, and the most it doubles to
 FLUSH_S = 10.0  # at the end of a session, how long to wait for the outbox to empty
 REJECTED = frozenset({400, 413, 415, 422})  # the endpoint will never take this report
 DUPLICATE = 409  # it has this key already: acknowledged
+MOVED_M = 1.0  # a casualty placed this much farther away is a changed location
 
 
 class Delivery(Protocol):
@@ -57,8 +65,30 @@ class Delivery(Protocol):
     def close(self) -> None: ...
 
 
+def moved(a: dict[str, float] | None, b: dict[str, float] | None) -> bool:
+    """Whether report location ``b`` differs from ``a``: one of them unknown, or farther
+    apart than ``MOVED_M`` (a box jittering by a pixel moves a casualty by centimetres).
+
+    Examples
+    --------
+    >>> moved({"lat": 48.1, "lon": 11.5}, {"lat": 48.100005, "lon": 11.5})  # 0.56 m
+    False
+    >>> moved({"lat": 48.1, "lon": 11.5}, {"lat": 48.10002, "lon": 11.5}), moved(None, None)
+    (True, False)
+    """
+    if a is None or b is None:
+        return a is not b
+    north = math.radians(b["lat"] - a["lat"]) * EARTH_RADIUS_M
+    east = math.radians(b["lon"] - a["lon"]) * EARTH_RADIUS_M * math.cos(math.radians(a["lat"]))
+    return math.hypot(north, east) > MOVED_M
+
+
 class CasualtyReporter:
-    """A sink that turns window updates into casualty reports on change (module doc)."""
+    """A sink that turns window updates into casualty reports on change (module doc).
+
+    ``location`` is everyone's; ``locate(casualty_id, t_s)`` each one's at session time
+    ``t_s`` (None: not known).
+    """
 
     def __init__(
         self,
@@ -66,9 +96,10 @@ class CasualtyReporter:
         *,
         location: Location | None = None,
         drone_id: int | None = None,
+        locate: Callable[[int, float], Location | None] | None = None,
     ) -> None:
         self.deliveries = list(deliveries)
-        self.location, self.drone_id = location, drone_id
+        self.location, self.drone_id, self.locate = location, drone_id, locate
         self.reports = 0
         self._last: dict[int, tuple[Any, ...]] = {}
 
@@ -77,19 +108,21 @@ class CasualtyReporter:
             return
         cid = record.get("person_id", SINGLE_SUBJECT_ID)
         minute = record.get("rr_60s") or {}
+        t_s = minute.get("t_s", record["t_s"])
         report = casualty_report(
             cid,
             rr_bpm=record.get("rr_60s_bpm"),
-            t_s=minute.get("t_s", record["t_s"]),
+            t_s=t_s,
             observed_from_s=minute.get("observed_from_s"),
             distress=record.get("respiratory_distress"),
-            location=self.location,
+            location=self.locate(cid, t_s) if self.locate is not None else self.location,
             drone_id=self.drone_id,
         )
         if report is None:
             return
-        values = tuple(report.get(k) for k in ("vitals", "injuries", "location"))
-        if self._last.get(cid) == values:
+        last = self._last.get(cid)
+        values = (report.get("vitals"), report.get("injuries"), report.get("location"))
+        if last is not None and last[:2] == values[:2] and not moved(last[2], values[2]):
             return
         self._last[cid] = values
         validate_report(report)
