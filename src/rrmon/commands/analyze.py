@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
-from rrmon.errors import Interrupted
+from rrmon.errors import Interrupted, UsageError
 from rrmon.timing import StageTimer
 
 if TYPE_CHECKING:
@@ -73,6 +73,17 @@ def _rate(rr: float | None) -> str:
     return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
 
 
+def _minute(entry: dict[str, Any]) -> str:
+    """The last minute's rate and respiratory distress, as the casualty report has them."""
+    from rrmon.triage import whole_breaths
+
+    rr = entry.get("rr_60s_bpm")
+    distress = {True: "present", False: "absent", None: "unknown"}[
+        entry.get("respiratory_distress")
+    ]
+    return f"last minute: {'–' if rr is None else whole_breaths(rr)} BPM, distress {distress}"
+
+
 def _events(events: list[dict[str, Any]], indent: str) -> None:
     for e in events:
         end = f"{e['end_s']:.1f} s" if e["end_s"] is not None else "still going"
@@ -86,11 +97,13 @@ def print_breathing(report: dict[str, Any]) -> None:
     """Whether the subject breathes, each apnea or hypopnea, and with ``--people all``
     one line per person with their rate, verdict and START hint."""
     console.print(f"breathing at the end: [bold]{report['breathing']}[/]")
+    if "people" not in report:
+        console.print(_minute(report), highlight=False)
     _events(report["events"], "  ")
     for p in report.get("people", []):
         console.print(
             f"person {p['id']}: {_rate(p['rr_bpm'])}   status: {p['status']}   "
-            f"breathing: {p['breathing']}   triage: {p['triage']}",
+            f"breathing: {p['breathing']}   triage: {p['triage']}   {_minute(p)}",
             highlight=False,
         )
         _events(p["events"], "    ")
@@ -126,6 +139,26 @@ def analyze_command(
     lowlight: str = typer.Option(None, help="Low-light camera recording."),
     topic: str = typer.Option(None, help="Image topic, for ROS 2 bag inputs."),
     no_blur: bool = typer.Option(False, "--no-blur", help="Do not blur faces in images."),
+    casualty_report: Path = typer.Option(
+        None,
+        "--casualty-report",
+        help="Write the casualty reports (DARPA Triage Challenge layout) here: a JSON list.",
+    ),
+    location: str = typer.Option(
+        None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
+    ),
+    system: int = typer.Option(
+        None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
+    ),
+    fix_topic: str = typer.Option(
+        None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
+    ),
+    camera_info_topic: str = typer.Option(
+        None, "--camera-info-topic", help="Bag input: the camera's CameraInfo topic."
+    ),
+    heading: float = typer.Option(
+        None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -134,6 +167,7 @@ def analyze_command(
     # the heavy stack (numpy, scipy, PyAV, OpenCV, matplotlib) is imported here, not at
     # start-up: `rrmon --help` and usage errors answer without it
     from rrmon.analysis import Request
+    from rrmon.casualty import parse_location
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.outputs import OUT_FILES, write_outputs
@@ -153,8 +187,25 @@ def analyze_command(
         roi=parse_roi(roi),
         source_options={"topic": topic},
     )
+    where = parse_location(location) if location is not None else None
+    geo = None
+    geo_options = (fix_topic, camera_info_topic, heading)
+    if any(v is not None for v in geo_options):
+        if any(v is None for v in geo_options):
+            raise UsageError("--fix-topic, --camera-info-topic and --heading go together")
+        if casualty_report is None or where is not None:
+            raise UsageError(
+                "--fix-topic places casualties for --casualty-report; not with --location"
+            )
+        if video is None:
+            raise UsageError("--fix-topic reads the bag given as the input")
+        from rrmon.sources import split_bag_topic
+        from rrmon.sources.navsat import read_geo
+
+        bag = split_bag_topic(video)[0]
+        geo = read_geo(bag, fix_topic, camera_info_topic)  # a wrong topic fails before the run
     outputs = Outputs(
-        files={"--json": json_path, "--telemetry": telemetry},
+        files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
@@ -180,7 +231,43 @@ def analyze_command(
             "interrupted while writing; nothing of this run written, the previous files "
             "are unchanged"
         ) from None
+    if casualty_report is not None:
+        located = _locate(geo, heading, report, result) if geo is not None else None
+        written.append(write_casualty_reports(casualty_report, report, where, system, located))
     print_written(written)
+
+
+def _locate(geo: Any, heading: float, report: dict[str, Any], result: Any) -> dict[int, Any]:
+    """Each casualty's location from the input bag's fixes and intrinsics and its box."""
+    from rrmon.casualty import SINGLE_SUBJECT_ID
+    from rrmon.sources.navsat import locate_people
+
+    t0 = result.engine.clock.t_first or 0.0
+    if "people" in report:
+        entries = {p["id"]: p for p in report["people"]}
+        boxes = {i: p["box"] for i, p in entries.items() if p["box"]}
+    else:
+        entries = {SINGLE_SUBJECT_ID: report}
+        subject = result.engine.subject
+        person = subject.record.person if subject is not None else None
+        boxes = {SINGLE_SUBJECT_ID: person.box} if person is not None else {}
+    at = {i: t0 + e["rr_60s"]["t_s"] for i, e in entries.items() if e.get("rr_60s")}
+    return locate_people(geo, heading, boxes, at)
+
+
+def write_casualty_reports(
+    path: Path, report: dict[str, Any], where: Any, system: Any, located: Any = None
+) -> Path:
+    """``--casualty-report``: the run's casualty reports as one JSON list, atomically."""
+    from rrmon.atomic import write_json
+    from rrmon.casualty import reports_from
+    from rrmon.errors import OutputError
+
+    reports = reports_from(report, location=where, drone_id=system, located=located)
+    try:
+        return write_json(path, reports)
+    except OSError as exc:
+        raise OutputError(f"--casualty-report {path}: {exc.strerror or exc}") from None
 
 
 def _run(req: Request, telemetry: Path | None, interval: float, quiet: bool) -> tuple[Any, ...]:
