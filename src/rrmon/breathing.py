@@ -10,8 +10,8 @@ decision, stated in three sentences:
    applies: a drop of ≥ 90 % for ≥ 10 s is an apnea, of ≥ 30 % for ≥ 10 s a hypopnea
    (AASM Manual for the Scoring of Sleep and Associated Events v2.6, respiratory rules
    1A and 1B). The excursion is the in-band power above the noise floor; a fall into
-   the noise (within ``floor_ratio`` floors) is a drop of 100 %: breathing that stood
-   plainly above the noise and fell into it has stopped, as far as a camera can tell.
+   the noise (within ``floor_ratio`` floors) counts as the largest excursion the noise
+   could hide, so it is an apnea only where the baseline stood 100 floors above it.
 2. **Against the detection limit.** Without such a baseline, breathing is called absent
    only where the weakest normal breathing would have stood ``detect_snr`` noise floors
    above the noise (``detectability``: the subject's scale in pixels per metre, from the
@@ -471,16 +471,18 @@ def _drop(
 
     Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
     power), median over the blocks; the excess is the power above the noise floor. A
-    sample whose envelope lies within ``floor_ratio`` floors is 0: breathing that stood
-    plainly above the noise (the baseline's condition) and fell into it has stopped, as
-    far as a camera can tell.
+    sample whose envelope lies within ``floor_ratio`` floors reads as the largest
+    excursion the noise could hide, √((floor_ratio − 1) · floor / baseline): a fall into
+    the noise proves an apnea's 90 % drop only from a baseline 100 floors above it, and
+    a hypopnea's from one 2 floors above it; between, it is what it proves, no more.
     """
     ref = reference_blocks(baseline, amp, k)
     base = np.maximum(np.median(np.stack(baseline), axis=0)[ref], 1e-30)
     env = amp.envelope[:, ref]
     ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
     within = np.median(env / np.maximum(amp.floor[ref], 1e-30), axis=1) <= floor_ratio
-    ratio_t[within] = 0.0  # fallen into the noise: nothing of the breathing seen is left
+    # fallen into the noise: read at the largest excursion the noise could hide
+    ratio_t[within] = float(np.median(np.sqrt((floor_ratio - 1.0) * amp.floor[ref] / base)))
     strength = float(np.median(base / np.maximum(amp.floor[ref], 1e-30)))
     return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base))), strength
 
