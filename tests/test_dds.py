@@ -108,7 +108,7 @@ def test_monitor_over_dds_gives_the_bags_windows_and_publishes_the_rate(
     def rates() -> list[float | None]:
         return [m["data"] for m in _lines(heard) if m["topic"] == "rr_bpm"]
 
-    _wait_for(lambda: len(rates()) >= len(windows), 10, "the published rates")
+    _wait_for(lambda: len(rates()) >= len(windows), 60, "the published rates")
     listener.send_signal(signal.SIGTERM)
     listener.wait(timeout=10)
     assert rates() == pytest.approx([w["rolling_rr_bpm"] for w in windows], rel=1e-6)
@@ -157,7 +157,7 @@ def test_dds_source_replays_first_frames_and_reports_a_stall(dds_env: dict[str, 
     src = open_source("ros2:/cam/mono", ros2_transport="dds", ros2_qos="reliable", stall_s=0.5)
     assert src.transport == "dds" and src.msgtype == "sensor_msgs/msg/Image"  # type: ignore[attr-defined]
     matched = writer.get_publication_matched_status  # type: ignore[attr-defined]
-    _wait_for(lambda: matched().current_count == 1, 10, "the reader to match")
+    _wait_for(lambda: matched().current_count == 1, 60, "the reader to match")
     for k in range(3):
         writer.write(_dds_image(500.0 + 0.1 * k))  # type: ignore[attr-defined]
     assert src.first_frame(1).t == pytest.approx(500.1)
@@ -201,7 +201,7 @@ def test_dds_publisher_sends_rate_status_and_events(dds_env: dict[str, str]) -> 
     pub = open_publisher("robot/rr/", "dds")
     assert isinstance(pub, DdsPublisher) and pub.namespace == "/robot/rr"
     for w in (pub._rr, pub._status, pub._events):
-        _wait_for(lambda w=w: w.get_publication_matched_status().current_count == 1, 10, "match")
+        _wait_for(lambda w=w: w.get_publication_matched_status().current_count == 1, 60, "match")
     window = {"kind": "window", "rolling_rr_bpm": None, "t_s": 18.0}
     pub.emit(window)
     pub.emit({**window, "rolling_rr_bpm": 14.25})

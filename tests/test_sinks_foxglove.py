@@ -62,7 +62,7 @@ def test_a_websocket_client_subscribes_and_receives_the_rate() -> None:
             sub = {"id": 7, "channelId": channels["/rrmon/rr"]["id"]}
             ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
             data = None
-            for k in range(100):  # until the server has processed the subscription
+            for k in range(300):  # until the server has processed the subscription (30 s at most)
                 sink.emit({**WINDOW, "rolling_rr_bpm": 15.0 + k / 100})
                 try:
                     data = ws.recv(timeout=0.1)

@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import _thread
 import sys
+import threading
+import time
 
 import numpy as np
 import pytest
+from test_sources_camera import FakeCapture
 from typer.testing import CliRunner
 
 from rrmon.config import Modality, load_profile
 from rrmon.errors import InputError, UsageError
 from rrmon.frames import ArrayFrame
 from rrmon.modality import ModalitySwitcher
-from rrmon.sources import open_source
+from rrmon.sources import SourceEvent, open_source
+from rrmon.sources.camera import CameraSource
 from rrmon.sources.multi import MultiSource
+
+LIMIT_S = 30.0  # generous: these waits end in well under a second on an idle machine
 
 
 class Recorded:
@@ -50,6 +57,53 @@ def test_recordings_are_merged_in_time_order() -> None:
 def test_live_sources_are_read_in_threads() -> None:
     merged = MultiSource({Modality.RGB: Live("a", [0.0, 0.1]), Modality.NIR: Live("b", [0.05])})
     assert sorted(f.t for _m, f in merged) == [0.0, 0.05, 0.1]
+
+
+def _reconnecting_camera() -> CameraSource:
+    """A stream that gives one frame, then is lost for good: it backs off and retries for ever."""
+    caps = iter([FakeCapture(1)] + [FakeCapture(0, opens=False)] * 1000)
+    return CameraSource("rtsp://robot/stream", retries=None, opener=lambda *_: next(caps))
+
+
+def _readers() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("rrmon-read-")]
+
+
+def test_close_ends_a_session_whose_camera_is_reconnecting() -> None:
+    """Issue 25: closing must end the camera's back-off, its reader and the consumer."""
+    merged = MultiSource({Modality.RGB: _reconnecting_camera()})
+    lost = threading.Event()
+
+    def consume() -> None:
+        for _m, item in merged:
+            if isinstance(item, SourceEvent) and item.kind == "source_lost":
+                lost.set()
+
+    consumer = threading.Thread(target=consume, daemon=True)
+    consumer.start()
+    assert lost.wait(LIMIT_S)
+    merged.close()
+    consumer.join(LIMIT_S)
+    assert not consumer.is_alive(), "the consumer waits on a session that was closed"
+    assert not _readers(), "a reader thread still retries the lost camera"
+
+
+def test_ctrl_c_reaches_the_consumer_while_the_camera_reconnects() -> None:
+    """A Ctrl-C without a signal (as the tests send) is seen between back-off attempts."""
+    merged = MultiSource({Modality.RGB: _reconnecting_camera()})
+    lost = threading.Event()
+    threading.Thread(
+        target=lambda: lost.wait(LIMIT_S) and _thread.interrupt_main(), daemon=True
+    ).start()
+    deadline = time.monotonic() + LIMIT_S
+    with pytest.raises(KeyboardInterrupt):
+        for _m, item in merged:
+            if isinstance(item, SourceEvent) and item.kind == "source_lost":
+                lost.set()
+            if time.monotonic() > deadline:
+                pytest.fail("no KeyboardInterrupt")
+    merged.close()
+    assert not _readers()
 
 
 def test_live_and_recorded_do_not_mix() -> None:

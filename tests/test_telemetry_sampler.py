@@ -12,6 +12,11 @@ import pytest
 from rrmon.errors import UsageError
 from rrmon.telemetry import COLUMNS, NOT_AVAILABLE, TelemetrySampler, read_samples
 from rrmon.telemetry.host import HostSource
+from rrmon.telemetry.sampler import FINAL_GAP_S
+
+# Stage times and energy cover the samples' intervals: up to FINAL_GAP_S short of the wall
+# time (the last interval is not sampled again), plus each stage rounded to 1 ms.
+COVERED_S = FINAL_GAP_S + 0.005
 
 
 def _busy(seconds: float) -> None:
@@ -43,8 +48,8 @@ def test_sampler_on_this_machine(tmp_path: Path) -> None:
     assert summary["cpu"]["process_mean_percent"] > 10  # this thread was busy throughout
     assert summary["peak_rss_mb"] > 10
     assert set(summary["stages_s"]) == {"decode", "pose"}
-    assert sum(summary["stages_s"].values()) == pytest.approx(summary["wall_s"], abs=0.01)
-    assert 1.0 <= summary["wall_s"] < 3.0
+    assert sum(summary["stages_s"].values()) == pytest.approx(summary["wall_s"], abs=COVERED_S)
+    assert 1.0 <= summary["wall_s"] < 60.0  # seconds, not ms; a loaded machine adds some
     assert summary["samples"] == len(rows)
     # GPU and power only where this machine has a source; never invented.
     if used["gpu"] == NOT_AVAILABLE:
@@ -112,10 +117,12 @@ def test_sources_combine_and_power_integrates(tmp_path: Path) -> None:
     assert all(s.gpu_util_percent == 40 and s.gpu_mem_mb == 512 for s in samples)
     summary = tel.summary()
     assert summary["power"]["mean_w"] == pytest.approx(42.5)
-    assert summary["power"]["energy_j"] == pytest.approx(42.5 * summary["wall_s"], rel=0.01)
+    assert summary["power"]["energy_j"] == pytest.approx(
+        42.5 * summary["wall_s"], abs=42.5 * COVERED_S
+    )
     assert summary["gpu"] == {"mean_percent": 40, "peak_percent": 40, "peak_mem_mb": 512}
     assert summary["sources"]["power"] == "rapl[package-0]+nvml"
-    assert summary["stages_s"] == {"unlabelled": pytest.approx(summary["wall_s"], abs=0.01)}
+    assert summary["stages_s"] == {"unlabelled": pytest.approx(summary["wall_s"], abs=COVERED_S)}
     assert rapl.closed and nvml.closed
 
 

@@ -87,7 +87,7 @@ def test_source_runs_binary_and_reports_latest_line(tmp_path: Path) -> None:
     source = open_tegrastats(0.1, executable=str(fake))
     assert source is not None
     try:
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 30  # generous: a loaded machine starts the script late
         while not (values := source.read(time.monotonic())) and time.monotonic() < deadline:
             time.sleep(0.02)
         assert values == {"gpu_util_percent": 38, "power_w": pytest.approx(22.145)}

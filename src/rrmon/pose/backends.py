@@ -22,7 +22,7 @@ import numpy as np
 from rrmon.config import PoseConfig
 from rrmon.pose.types import Person, PoseEstimator
 from rrmon.pose.weights import resolve_weights
-from rrmon.workers import start_worker
+from rrmon.workers import join, start_worker
 
 _LOADING = threading.Lock()
 
@@ -85,7 +85,7 @@ class WarmingPose:
 
     def ready(self) -> PoseEstimator:
         """The loaded estimator; raises what loading raised."""
-        self._thread.join()
+        join(self._thread)
         if self._error is not None:
             raise self._error
         assert self._pose is not None

@@ -16,6 +16,8 @@ from pathlib import Path
 import av
 import numpy as np
 
+from rrmon.workers import WorkerGone, join, put_item
+
 CRF = 18  # high enough quality that sub-pixel chest motion survives
 PRESET = "ultrafast"  # x264 "fast" needs minutes for 70 s of noisy 1080p on 2 cores
 
@@ -56,12 +58,16 @@ class H264Writer:
         """Queue one (H·3/2)×W uint8 I420 buffer (copied: the caller may reuse it)."""
         if self._error is not None:
             raise self._error
-        self._queue.put(i420.copy())
+        try:
+            put_item(self._queue, i420.copy(), self._thread)
+        except WorkerGone:  # it failed while this waited
+            raise self._error or RuntimeError("the H.264 writer's thread ended") from None
 
     def close(self) -> None:
         """Flush the encoder and finish the file."""
-        self._queue.put(None)
-        self._thread.join()
+        if self._thread.is_alive():
+            put_item(self._queue, None, self._thread)
+        join(self._thread)
         self.container.close()
         if self._error is not None:
             raise self._error

@@ -24,6 +24,9 @@ A failed read (device unplugged, stream stalled past ``stall_s``) is not the end
 source emits ``source_lost``, releases the device and reopens it with exponential
 back-off (0.5 s doubling to 10 s), then emits ``source_resumed``. After ``retries``
 consecutive failed reopenings (None: never give up) it emits ``source_ended`` and stops.
+``close`` may be called from another thread than the one iterating (a session's end
+while a reader thread reads or backs off): it ends the back-off at once and releases the
+device as soon as the read in progress returns (at most ``stall_s``).
 """
 
 from __future__ import annotations
@@ -146,6 +149,8 @@ class CameraSource:
         if fps:
             self._params += [cv2.CAP_PROP_FPS, int(round(fps))]
         self._stopped = threading.Event()  # close(): the session is over, stop reconnecting
+        self._stall_s = stall_s
+        self._device = threading.Lock()  # held while the capture is read, opened or released
         self._opener = opener
         self._sleep = sleep or self._stopped.wait  # a back-off that close() cuts short
         self._cap = self._open()
@@ -225,12 +230,13 @@ class CameraSource:
         return t + self._offset
 
     def _read(self) -> Frame | None:
-        if self._cap is None:
-            return None
-        ok, image = self._cap.read()
-        if not ok or image is None:
-            return None
-        t = self._time(self._cap)
+        with self._device:
+            if self._cap is None:
+                return None
+            ok, image = self._cap.read()
+            if not ok or image is None:
+                return None
+            t = self._time(self._cap)
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
         return ArrayFrame(t, image)
@@ -251,9 +257,10 @@ class CameraSource:
             delay = next(self._delays)
             self._emit("source_lost", f"no frame; reconnect attempt {self._failures}", delay)
             self._sleep(delay)
-            if self._stopped.is_set():  # closed while waiting: the session has ended
-                return False
-            self._cap = self._open()
+            with self._device:
+                if self._stopped.is_set():  # closed while waiting: the session has ended
+                    return False
+                self._cap = self._open()
             if self._cap is not None:
                 return True
 
@@ -265,7 +272,7 @@ class CameraSource:
 
     def __iter__(self) -> Iterator[Frame]:
         try:
-            while True:
+            while not self._stopped.is_set():
                 frame = self._pending.pop(0) if self._pending else self._read()
                 if frame is None:
                     if not self._reconnect():
@@ -288,11 +295,23 @@ class CameraSource:
         return self._pending[index]
 
     def close(self) -> None:
-        """Release the device and stop any reconnecting (a reader thread's back-off too)."""
+        """Stop any reconnecting (a reader thread's back-off too) and release the device.
+
+        The device is released once a read in progress on another thread returns; if that
+        takes longer than ``stall_s`` (+1 s), the reading thread releases it on its way out.
+        """
         self._stopped.set()
-        self._release()
+        if self._device.acquire(timeout=self._stall_s + 1.0):
+            try:
+                self._release_now()
+            finally:
+                self._device.release()
 
     def _release(self) -> None:
+        with self._device:
+            self._release_now()
+
+    def _release_now(self) -> None:
         if self._cap is not None:
             self._cap.release()
             self._cap = None

@@ -28,7 +28,7 @@ import numpy as np
 
 from rrmon.errors import InputError
 from rrmon.frames import ArrayFrame, Frame, YuvFrame
-from rrmon.workers import start_worker
+from rrmon.workers import JOIN_S, join, next_item, start_worker
 
 log = logging.getLogger(__name__)
 
@@ -268,10 +268,10 @@ def prefetch(frames: Iterable[Frame], depth: int | None = None) -> Iterator[Fram
 
     worker = start_worker(work, name="rrmon-decode")
     try:
-        while (item := q.get()) is not _END:
+        while (item := next_item(q, worker)) is not _END:
             if isinstance(item, BaseException):
                 raise item
             yield item
     finally:
         stop.set()
-        worker.join()
+        join(worker, JOIN_S)  # a worker still decoding closes its container when done

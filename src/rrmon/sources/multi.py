@@ -4,7 +4,10 @@ Which camera is analysed is ``rrmon.modality``'s decision. ``MultiSource`` merge
 cameras into one stream of ``(modality, item)`` pairs, where an item is a ``Frame`` or a
 ``SourceEvent``. Recordings are merged in timestamp order (deterministic, no threads);
 live sources each get a reader thread so one camera that blocks or reconnects never
-holds up the others. ``paced`` releases a recording at its own pace (``--realtime``).
+holds up the others. The consumer waits for the next item in slices of
+``rrmon.workers.POLL_S``, so Ctrl-C is seen while every camera is reconnecting, and
+``close`` closes the live sources (which ends a camera's reconnect back-off) before it
+waits for their readers. ``paced`` releases a recording at its own pace (``--realtime``).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from rrmon.config import Modality
 from rrmon.errors import UsageError
 from rrmon.frames import Frame
 from rrmon.sources import Source, SourceEvent, is_live
-from rrmon.workers import start_worker
+from rrmon.workers import JOIN_S, POLL_S, join, start_worker
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +62,7 @@ class MultiSource:
     def _put(self, item: object) -> None:
         while not self._stop.is_set():
             try:
-                self._queue.put(item, timeout=0.2)
+                self._queue.put(item, timeout=POLL_S)
                 return
             except queue.Full:
                 continue
@@ -83,9 +86,9 @@ class MultiSource:
             self._threads.append(start_worker(self._read, m, src, name=f"rrmon-read-{m}"))
         running = len(self._threads)
         try:
-            while running:
+            while running and not self._stop.is_set():
                 try:
-                    item = self._queue.get(timeout=0.5)
+                    item = self._queue.get(timeout=POLL_S)
                 except queue.Empty:
                     continue
                 if item is _END:
@@ -98,10 +101,18 @@ class MultiSource:
             self.close()
 
     def close(self) -> None:
-        """Stop the reader threads (each closes its source)."""
+        """Stop the reader threads: close the live sources (safe from any thread), then wait.
+
+        Recordings are merged in the caller's thread and left to their owner.
+        """
         self._stop.set()
+        if self.live:
+            for source in self.sources.values():
+                close = getattr(source, "close", None)
+                if close is not None:
+                    close()
         for thread in self._threads:
-            thread.join(timeout=2.0)
+            join(thread, JOIN_S)
         self._threads.clear()
 
 

@@ -158,7 +158,7 @@ class TopicSource:
     def __iter__(self) -> Iterator[Frame]:
         t_last, lost = None, False
         try:
-            while True:
+            while not self._closed:  # closed from another thread: the session has ended
                 if self._pending:
                     frame = self._pending.pop(0)
                 else:

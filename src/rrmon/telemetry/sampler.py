@@ -26,10 +26,14 @@ from rrmon.errors import UsageError
 from rrmon.telemetry.record import COLUMNS, QUANTITIES, Sample, format_row
 from rrmon.telemetry.sources import Source, open_sources
 from rrmon.telemetry.summary import NOT_AVAILABLE, summarize
+from rrmon.workers import JOIN_S, join
 
 log = logging.getLogger(__name__)
 
 #: Quantity groups named in the summary's ``sources``, and the columns each covers.
+# The final sample is left out when the last one is at most this recent, so the stage
+# times and the energy may cover up to this much less than ``wall_s``.
+FINAL_GAP_S = 0.05
 _GROUPS = {
     "cpu": ("process_cpu_percent", "system_cpu_percent"),
     "memory": ("process_rss_mb", "system_mem_percent"),
@@ -102,10 +106,10 @@ class TelemetrySampler:
         tb: TracebackType | None,
     ) -> None:
         self._stop.set()
-        self._thread.join()
+        join(self._thread, JOIN_S)  # a reading that hangs (a stuck sensor file) is left behind
         now = time.monotonic()
         last = self._samples[-1].time_s if self._samples else 0.0
-        if not self._samples or now - self._t0 - last > 0.05:
+        if not self._samples or now - self._t0 - last > FINAL_GAP_S:
             self._record(now)
         self._wall_s = now - self._t0
         for source in self._sources:
