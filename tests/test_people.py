@@ -174,7 +174,7 @@ def test_single_subject_reports_are_unchanged_by_the_people_option() -> None:
 
 
 def test_the_terminal_summary_has_a_line_for_each_person(capsys) -> None:
-    from rrmon.commands.analyze import print_breathing
+    from rrmon.commands.summary import print_breathing
 
     pose = Timeline(lambda t: [(20 + 100 * i, 60, 30, 0.9) for i in RATES])
     engine, log = drive(pose, 25.0, ALL)

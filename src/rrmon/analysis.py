@@ -17,12 +17,13 @@ from typing import Any
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile, load_profile
 from rrmon.engine import Engine, run
+from rrmon.inputs import is_ros2
 from rrmon.modality import AUTO, choose_modality
 from rrmon.pose import PoseEstimator
 from rrmon.pose.backends import WarmingPose, load_pose
 from rrmon.report import build_report
 from rrmon.roi import FixedRoi, fixed_roi_box
-from rrmon.sources import Source, is_ros2, open_source
+from rrmon.sources import Source, open_source
 from rrmon.sources.file import prefetch
 from rrmon.timing import StageTimer
 from rrmon.window import WindowResult

@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import errno
 import os
-import stat
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from rrmon.errors import UsageError
+from rrmon.inputs import BAG_SUFFIXES, file_kind, local_path
 
 
 @dataclass(frozen=True)
@@ -49,17 +49,7 @@ class Outputs:
 
 def local_inputs(specs: Iterable[str | Path | None]) -> list[Path]:
     """The local files and folders among SOURCE strings (URLs, cameras and topics are not)."""
-    from rrmon.sources import split_bag_topic
-
-    paths = []
-    for spec in specs:
-        if spec is None:
-            continue
-        text = str(spec)
-        if "://" in text or text.startswith(("ros2:", "camera:")):
-            continue
-        paths.append(Path(split_bag_topic(text)[0]))
-    return paths
+    return [p for spec in specs if spec is not None and (p := local_path(spec)) is not None]
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -74,8 +64,6 @@ def _same(a: Path, b: Path) -> bool:
 
 def _files_of(path: Path) -> list[Path]:
     """An input and, for a bag folder, the files in it that are read."""
-    from rrmon.sources import BAG_SUFFIXES
-
     if not path.is_dir():
         return [path]
     return [
@@ -125,19 +113,6 @@ def _check_file(label: str, path: Path, streamed: bool) -> None:
             )
         return  # a pipe or a terminal for --jsonl: written as a stream
     check_folder(label, path.parent if str(path.parent) else Path("."))
-
-
-def file_kind(mode: int) -> str:
-    """What a file that is not a regular one is, in words ("is a named pipe (FIFO)" …)."""
-    for test, words in (
-        (stat.S_ISFIFO, "is a named pipe (FIFO)"),
-        (stat.S_ISCHR, "is a character device"),
-        (stat.S_ISBLK, "is a block device"),
-        (stat.S_ISSOCK, "is a socket"),
-    ):
-        if test(mode):
-            return words
-    return "is not a regular file"
 
 
 def check_destinations(inputs: Iterable[Path | str | None], outputs: Outputs) -> list[str]:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from rich.console import Console
 
+from rrmon.commands.summary import console, print_summary, print_written, warn
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
 from rrmon.errors import Interrupted
 from rrmon.timing import StageTimer
@@ -18,15 +17,7 @@ from rrmon.timing import StageTimer
 if TYPE_CHECKING:
     from rrmon.analysis import Request
 
-console = Console(soft_wrap=True)
-err_console = Console(stderr=True, soft_wrap=True)
 DEMO_DIR = Path("demo-output")
-
-
-def warn(lines: list[str]) -> None:
-    """Print notices (e.g. outputs about to be replaced) on stderr, one line each."""
-    for line in lines:
-        err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
 
 
 def kept_telemetry(path: Path | None, since: float) -> str:
@@ -51,55 +42,6 @@ def attach_telemetry(report: dict[str, Any], tel: Any) -> Path | None:
         return None
     report["telemetry"] = tel.summary()
     return Path(tel.path)
-
-
-def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
-    """The short human summary: RR, status, valid windows, modality and why."""
-    rr = report["rr_bpm"]
-    n = len(report["windows"])
-    acc = sum(w["accepted"] for w in report["windows"])
-    console.print(f"RR: {_rate(rr)}   status: [bold]{report['status']}[/]")
-    console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
-    console.print(f"modality: {report['modality']} — {report['modality_reason']}")
-    if report.get("failure_stage"):
-        console.print(f"failure stage: {report['failure_stage']}")
-    print_breathing(report)
-    for w in report.get("warnings", []):
-        console.print(f"[yellow]warning:[/] {w}", highlight=False)
-    print_written(written)
-
-
-def _rate(rr: float | None) -> str:
-    return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
-
-
-def _events(events: list[dict[str, Any]], indent: str) -> None:
-    for e in events:
-        end = f"{e['end_s']:.1f} s" if e["end_s"] is not None else "still going"
-        console.print(
-            f"{indent}[bold red]{e['type']}[/] from {e['start_s']:.1f} s to {end} "
-            f"(depth {100 * e['depth']:.0f} %)"
-        )
-
-
-def print_breathing(report: dict[str, Any]) -> None:
-    """Whether the subject breathes, each apnea or hypopnea, and with ``--people all``
-    one line per person with their rate, verdict and START hint."""
-    console.print(f"breathing at the end: [bold]{report['breathing']}[/]")
-    _events(report["events"], "  ")
-    for p in report.get("people", []):
-        console.print(
-            f"person {p['id']}: {_rate(p['rr_bpm'])}   status: {p['status']}   "
-            f"breathing: {p['breathing']}   triage: {p['triage']}",
-            highlight=False,
-        )
-        _events(p["events"], "    ")
-
-
-def print_written(written: Sequence[Path]) -> None:
-    """One ``wrote PATH`` line per file."""
-    for p in written:
-        console.print(f"wrote {p}", highlight=False)
 
 
 def analyze_command(

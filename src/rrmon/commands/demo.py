@@ -13,11 +13,10 @@ import json
 from pathlib import Path
 
 import typer
-from rich.console import Console
 
+from rrmon.commands.summary import console, print_breathing
 from rrmon.config import Modality
 
-console = Console(soft_wrap=True)
 DEMO_SCENARIO = {
     "camera": "spot-rgb",
     "resolution": (960, 540),
@@ -50,7 +49,6 @@ def demo_command(
 ) -> None:
     """Simulate a 70 s video of a person breathing (paper protocol) and analyse it."""
     from rrmon.analysis import Request, analyze
-    from rrmon.commands.analyze import print_breathing
     from rrmon.outputs import write_outputs
 
     video, truth = demo_video(out)

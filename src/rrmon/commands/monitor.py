@@ -53,7 +53,7 @@ def _ros2_section(
     """The report's ``ros2`` field: how the session talked to ROS 2."""
     from rrmon.sinks.ros2 import TOPICS, namespace_prefix
     from rrmon.sources.dds import domain_id
-    from rrmon.sources.ros2 import SENSOR_DATA
+    from rrmon.sources.topic import SENSOR_DATA
 
     ns = namespace_prefix(namespace or "/rrmon")
     return {
@@ -131,16 +131,17 @@ def monitor_command(
     """Monitor the respiratory rate live, with an update every 5 s."""
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
-    from rrmon.commands.analyze import kept_telemetry, telemetry_context, warn
+    from rrmon.commands.analyze import kept_telemetry, telemetry_context
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
+    from rrmon.commands.summary import warn
     from rrmon.destinations import Outputs, check_destinations
+    from rrmon.inputs import is_ros2
     from rrmon.live import Monitor, run_monitor
     from rrmon.modality import ModalitySwitcher, choose_modality
     from rrmon.outputs import OUT_FILES, write_outputs
     from rrmon.sinks.foxglove import check_mcap_path, parse_endpoint
     from rrmon.sinks.jsonl import JsonlSink
     from rrmon.sinks.terminal import LiveDisplay
-    from rrmon.sources import is_ros2
     from rrmon.sources.multi import MultiSource, paced
     from rrmon.sources.ros2 import resolve_transport
 

@@ -12,9 +12,10 @@ modalities.
 """
 
 from rrmon.simulate.cameras import CAMERAS, DEFAULT_CAMERA, Camera
-from rrmon.simulate.crowd import PersonSpec, crowd_scenario
-from rrmon.simulate.scenario import Scenario, make_test_video, simulate, simulate_multi
+from rrmon.simulate.crowd import crowd_scenario
+from rrmon.simulate.scenario import make_test_video, simulate, simulate_multi
 from rrmon.simulate.sensors import ENVIRONMENTS
+from rrmon.simulate.spec import PersonSpec, Scenario
 
 __all__ = [
     "CAMERAS",

@@ -19,78 +19,19 @@ cannot fit.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from rrmon.errors import UsageError
-from rrmon.simulate.lying import COVERS, HEADS, ORIENTATIONS
 from rrmon.simulate.scene import POSES
+from rrmon.simulate.spec import MAX_PEOPLE, PersonSpec, Scenario
 
-if TYPE_CHECKING:
-    from rrmon.simulate.scenario import Scenario
-
-MAX_PEOPLE = 4
 MIN_GAP_M = 1.0
 MIN_RATE_GAP_BPM = 5.0
 DRAWN_RATES_BPM = (9.0, 14.0, 19.0, 24.0, 29.0)
 GAP_SHARE = 0.03  # free space between silhouettes, share of the image width
-
-
-@dataclass(frozen=True, slots=True)
-class PersonSpec:
-    """One more person in a scene (``None``: drawn or laid out from the seed).
-
-    Attributes
-    ----------
-    distance_m, pose, breathing:
-        As the ``Scenario`` fields of the same names.
-    offset_x:
-        Horizontal position of the torso centre, share of the width from the centre
-        (−0.5 … 0.5); ``None`` lets ``layout`` choose.
-    orientation, head, cover:
-        For ``pose="lying"``: ``supine``/``side``, ``left``/``right``,
-        ``none``/``blanket``/``debris``.
-    person:
-        Photograph of this person (default: the scenario's).
-    """
-
-    distance_m: float = 4.0
-    pose: str = "standing"
-    breathing: str = "steady:15"
-    offset_x: float | None = None
-    orientation: str | None = None
-    head: str | None = None
-    cover: str | None = None
-    person: str | None = None
-
-    def validated(self, duration_s: float) -> PersonSpec:
-        """This person, checked; raises ``UsageError`` with a message for a person."""
-        from rrmon.simulate.scenario import DISTANCE_RANGE_M
-
-        lo, hi = DISTANCE_RANGE_M
-        if not lo <= self.distance_m <= hi:
-            raise UsageError(f"person distance must be {lo:g}–{hi:g} m, got {self.distance_m:g}")
-        if self.pose not in POSES:
-            raise UsageError(f"person pose must be one of {', '.join(POSES)}, got {self.pose!r}")
-        check_lying(self.orientation, self.head, self.cover)
-        if self.offset_x is not None and not -0.5 <= self.offset_x <= 0.5:
-            raise UsageError(
-                f"person offset must be within ±0.5 of the width, got {self.offset_x:g}"
-            )
-        return self
-
-
-def check_lying(orientation: str | None, head: str | None, cover: str | None) -> None:
-    """Raise ``UsageError`` for an unknown lying orientation, head side or cover."""
-    for name, value, allowed in (
-        ("--lying", orientation, ORIENTATIONS),
-        ("--head", head, HEADS),
-        ("--cover", cover, COVERS),
-    ):
-        if value is not None and value not in allowed:
-            raise UsageError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
 
 
 def _steady_rate(spec: str) -> float | None:
@@ -124,8 +65,6 @@ def crowd_scenario(
     >>> [p.breathing for p in sc.people()]
     ['steady:10', 'steady:18', 'paper']
     """
-    from rrmon.simulate.scenario import Scenario
-
     if not 1 <= people <= MAX_PEOPLE:
         raise UsageError(f"--people must be 1–{MAX_PEOPLE}, got {people}")
     breathing, distances, poses = person_breathing, person_distances, person_poses

@@ -21,7 +21,8 @@ import math
 from typing import Any
 
 from rrmon.sinks import Record
-from rrmon.sources.ros2 import RELIABLE_DEPTH, Transport, require_rclpy, resolve_transport
+from rrmon.sources.ros2 import require_rclpy, resolve_transport
+from rrmon.sources.topic import RELIABLE_DEPTH, Transport
 
 TOPICS = ("rr_bpm", "status", "events")
 ACK_S = 1.0

@@ -9,7 +9,7 @@ iteration over frames:
 ========================================  =========================================
 SOURCE                                    source
 ========================================  =========================================
-``video.mp4``                             ``FileSource`` (PyAV, container PTS)
+``video.mp4``, ``file:///abs/video.mp4``  ``FileSource`` (PyAV, container PTS)
 ``camera:0``, ``/dev/video0``             ``CameraSource`` (OpenCV/V4L2, wall clock)
 ``rtsp://…``, ``http(s)://…``             ``CameraSource`` (OpenCV/FFmpeg, stream clock)
 ``run.mcap``, ``run.db3``, bag folder     ``BagSource`` (rosbags, ``header.stamp``)
@@ -18,6 +18,11 @@ SOURCE                                    source
                                           (cyclonedds), see ``rrmon.sources.ros2``
 ========================================  =========================================
 
+Which form a SOURCE is comes from ``rrmon.inputs`` (only ``scheme://`` is a URL: a file
+named ``2024-05-01T10:30:00.mp4`` is a file). The types every source shares
+(``Source``, ``SourceEvent``) live in ``rrmon.sources.base``, so that the modules here
+import them without importing this package's dispatch.
+
 Live sources (``live = True``) report disconnections and stalls as ``SourceEvent``
 objects through their ``on_event`` callback instead of ending; iteration still yields
 only frames, so the offline path drives them unchanged.
@@ -25,71 +30,29 @@ only frames, so the offline path drives them unchanged.
 
 from __future__ import annotations
 
-import re
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any
 
 from rrmon.errors import UsageError
-from rrmon.frames import Frame
+from rrmon.inputs import (
+    URL_SCHEMES,
+    file_url_path,
+    is_bag,
+    is_camera,
+    is_ros2,
+    split_bag_topic,
+    url_scheme,
+)
+from rrmon.sources.base import EventHandler, EventKind, Source, SourceEvent, is_live
 
-EventKind = Literal["source_lost", "source_resumed", "source_ended"]
-URL_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
-BAG_SUFFIXES = (".mcap", ".db3", ".bag")
-_CAMERA = re.compile(r"^(camera:\d+|/dev/video\d+)$")
-
-
-@dataclass(frozen=True, slots=True)
-class SourceEvent:
-    """A change in a live source's state.
-
-    ``t`` is on the source's own clock (seconds): the last frame before a loss, the first
-    frame after a resume. ``retry_in_s`` is the back-off before the next reconnect.
-    """
-
-    kind: EventKind
-    source: str
-    t: float | None
-    detail: str
-    retry_in_s: float | None = None
-
-
-EventHandler = Callable[[SourceEvent], None]
-
-
-class Source(Protocol):
-    """What every source offers (``FileSource`` is the reference)."""
-
-    name: str
-    expected_frames: int | None
-    warnings: list[str]
-
-    def __iter__(self) -> Iterator[Frame]: ...
-
-    def first_frame(self, index: int) -> Frame: ...
-
-
-def is_live(source: object) -> bool:
-    """Whether ``source`` delivers frames in real time (cameras, streams, topics)."""
-    return bool(getattr(source, "live", False))
-
-
-def is_ros2(spec: str | Path) -> bool:
-    """Whether SOURCE names a live ROS 2 topic (``ros2:/topic``)."""
-    return str(spec).startswith("ros2:")
-
-
-def _is_bag(path: Path) -> bool:
-    return path.suffix in BAG_SUFFIXES or (path.is_dir() and (path / "metadata.yaml").is_file())
-
-
-def split_bag_topic(spec: str) -> tuple[str, str | None]:
-    """``run.mcap:/camera/image`` → (``run.mcap``, ``/camera/image``); else (spec, None)."""
-    head, sep, tail = spec.rpartition(":/")
-    if sep and head and _is_bag(Path(head)):
-        return head, "/" + tail
-    return spec, None
+__all__ = [  # what the package offers; the types live in rrmon.sources.base
+    "EventHandler",
+    "EventKind",
+    "Source",
+    "SourceEvent",
+    "is_live",
+    "open_source",
+]
 
 
 def _check(spec: str, kind: str, options: dict[str, Any], allowed: tuple[str, ...]) -> None:
@@ -109,7 +72,14 @@ def open_source(spec: str | Path, **options: Any) -> Source:
     """
     text = str(spec)
     opts = {k: v for k, v in options.items() if v is not None}
-    scheme = text.split("://", 1)[0].lower() if "://" in text else ""
+    scheme = url_scheme(text)
+    if scheme == "file":  # file:///abs/path.mp4 is the local file
+        text, scheme = file_url_path(text), ""
+    elif scheme and scheme not in URL_SCHEMES:
+        raise UsageError(
+            f"{text}: unsupported URL scheme {scheme}://; use one of "
+            + ", ".join(f"{s}://" for s in URL_SCHEMES)
+        )
     if is_ros2(text):
         from rrmon.sources.ros2 import open_ros2_source
 
@@ -120,7 +90,7 @@ def open_source(spec: str | Path, **options: Any) -> Source:
             stall_s=opts.get("stall_s", 5.0),
             qos=opts.get("ros2_qos", "sensor_data"),
         )
-    if _CAMERA.match(text) or scheme in URL_SCHEMES:
+    if is_camera(text) or scheme:
         from rrmon.sources.camera import CameraSource
 
         allowed = ("clock", "retries", "stall_s")
@@ -129,7 +99,7 @@ def open_source(spec: str | Path, **options: Any) -> Source:
         _check(text, "a camera" if not scheme else "a network stream", opts, allowed)
         return CameraSource(text, **opts)
     path, topic = split_bag_topic(text)
-    if _is_bag(Path(path)):
+    if is_bag(Path(path)):
         from rrmon.sources.rosbag import BagSource
 
         _check(text, "a ROS bag", opts, ("topic",))

@@ -43,7 +43,8 @@ import numpy as np
 
 from rrmon.errors import InputError, UsageError
 from rrmon.frames import ArrayFrame, Frame
-from rrmon.sources import EventHandler, EventKind, SourceEvent
+from rrmon.inputs import url_scheme
+from rrmon.sources.base import EventHandler, EventKind, SourceEvent
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +61,7 @@ _ARRIVAL_ORIGIN = time.time() - time.monotonic()  # monotonic seconds → wall-c
 
 def default_clock(spec: str, fourcc: str = "") -> Clock:
     """The clock a SOURCE is timed by unless one is asked for (see the module docstring)."""
-    scheme = spec.split("://", 1)[0].lower() if "://" in spec else ""
+    scheme = url_scheme(spec)
     if not scheme:
         return "wall"
     if scheme in ("http", "https") or (fourcc == "MJPG" and scheme not in TIMESTAMPED_SCHEMES):

@@ -27,7 +27,8 @@ from functools import cache
 from typing import Any
 
 from rrmon.errors import InputError, UsageError
-from rrmon.sources.ros2 import (
+from rrmon.sources.rosbag import IMAGE_TYPES
+from rrmon.sources.topic import (
     DISCOVER_S,
     RELIABLE_DEPTH,
     SENSOR_DATA,
@@ -35,7 +36,6 @@ from rrmon.sources.ros2 import (
     TopicSource,
     Transport,
 )
-from rrmon.sources.rosbag import IMAGE_TYPES
 
 MAX_DOMAIN_ID = 232  # the highest ROS_DOMAIN_ID whose ports fit (ROS 2 "domain ID" guide)
 NO_CYCLONEDDS = (

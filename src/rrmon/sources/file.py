@@ -28,6 +28,7 @@ import numpy as np
 
 from rrmon.errors import InputError
 from rrmon.frames import ArrayFrame, Frame, YuvFrame
+from rrmon.inputs import file_kind
 from rrmon.workers import JOIN_S, join, next_item, start_worker
 
 log = logging.getLogger(__name__)
@@ -74,13 +75,12 @@ class FileSource:
             raise InputError(f"{self.path}: is a folder, not a video file")
         mode = self.path.stat().st_mode
         if not stat.S_ISREG(mode):
-            from rrmon.destinations import file_kind
-
             raise InputError(f"{self.path}: {file_kind(mode)}, not a regular file")
         if self.path.stat().st_size == 0:
             raise InputError(f"{self.path}: the file is empty")
         try:
-            self._container = av.open(str(self.path))
+            # absolute: FFmpeg reads "2024-05-01T10:30:00.mp4" as protocol "2024-05-01T10"
+            self._container = av.open(str(self.path.absolute()))
         except (av.error.FFmpegError, OSError, ValueError) as exc:
             raise InputError(f"{self.path}: not a readable video ({_short(exc)})") from None
         if not self._container.streams.video:

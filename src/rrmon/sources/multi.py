@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from rrmon.config import Modality
 from rrmon.errors import UsageError
 from rrmon.frames import Frame
-from rrmon.sources import Source, SourceEvent, is_live
+from rrmon.sources.base import Source, SourceEvent, is_live
 from rrmon.workers import JOIN_S, POLL_S, join, start_worker
 
 log = logging.getLogger(__name__)

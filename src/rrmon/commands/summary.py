@@ -1,0 +1,73 @@
+"""The terminal summary of a report, shared by ``analyze``, ``demo`` and ``monitor``.
+
+Rate, status, valid windows, modality and why, the breathing verdict with each apnea or
+hypopnea, one line per person with ``--people all``, warnings, the files written; and
+notices on stderr. Its own module so that the commands that print it import it, not
+each other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
+
+
+def warn(lines: list[str]) -> None:
+    """Print notices (e.g. outputs about to be replaced) on stderr, one line each."""
+    for line in lines:
+        err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
+
+
+def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
+    """The short human summary: RR, status, valid windows, modality and why."""
+    rr = report["rr_bpm"]
+    n = len(report["windows"])
+    acc = sum(w["accepted"] for w in report["windows"])
+    console.print(f"RR: {_rate(rr)}   status: [bold]{report['status']}[/]")
+    console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
+    console.print(f"modality: {report['modality']} — {report['modality_reason']}")
+    if report.get("failure_stage"):
+        console.print(f"failure stage: {report['failure_stage']}")
+    print_breathing(report)
+    for w in report.get("warnings", []):
+        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+    print_written(written)
+
+
+def _rate(rr: float | None) -> str:
+    return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
+
+
+def _events(events: list[dict[str, Any]], indent: str) -> None:
+    for e in events:
+        end = f"{e['end_s']:.1f} s" if e["end_s"] is not None else "still going"
+        console.print(
+            f"{indent}[bold red]{e['type']}[/] from {e['start_s']:.1f} s to {end} "
+            f"(depth {100 * e['depth']:.0f} %)"
+        )
+
+
+def print_breathing(report: dict[str, Any]) -> None:
+    """Whether the subject breathes, each apnea or hypopnea, and with ``--people all``
+    one line per person with their rate, verdict and START hint."""
+    console.print(f"breathing at the end: [bold]{report['breathing']}[/]")
+    _events(report["events"], "  ")
+    for p in report.get("people", []):
+        console.print(
+            f"person {p['id']}: {_rate(p['rr_bpm'])}   status: {p['status']}   "
+            f"breathing: {p['breathing']}   triage: {p['triage']}",
+            highlight=False,
+        )
+        _events(p["events"], "    ")
+
+
+def print_written(written: Sequence[Path]) -> None:
+    """One ``wrote PATH`` line per file."""
+    for p in written:
+        console.print(f"wrote {p}", highlight=False)
