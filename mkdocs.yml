@@ -1,0 +1,38 @@
+# The documentation site: `make docs` (mkdocs build --strict -d site). Builds offline:
+# no web fonts (theme.font: false), no plugin that needs a network.
+site_name: rrmon
+site_description: Contactless respiratory rate from robot cameras
+docs_dir: docs
+theme:
+  name: material
+  font: false
+  features:
+    - navigation.sections
+plugins:
+  - search
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+validation:
+  links:
+    # ../benchmarks/results/*.md lie outside docs/: relative links for the repository
+    # host, checked by tests/test_docs.py instead
+    not_found: info
+    anchors: warn
+nav:
+  - Home: index.md
+  - The method: method.md
+  - Lying subjects: lying.md
+  - Breathing and apnea: breathing.md
+  - Several people: people.md
+  - Far and dark: far-and-dark.md
+  - Live monitoring: monitor.md
+  - ROS 2 and Foxglove: ros2.md
+  - Simulator: simulator.md
+  - Study evaluation: evaluation.md
+  - Telemetry: telemetry.md
+  - Speed and memory: speed.md
+  - Benchmarks: benchmarks.md
+  - Development: development.md
+  - Architecture: architecture.md
