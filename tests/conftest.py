@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 import av
@@ -9,6 +11,22 @@ import numpy as np
 import pytest
 
 SHARED_REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ctrl_c_is_handled() -> Iterator[None]:
+    """Ctrl-C reaches the tests as it reaches a user at a terminal, whatever started pytest.
+
+    A job that a non-interactive shell starts in the background (a CI runner's step, nohup,
+    ``make test &``) inherits SIGINT *ignored*, and Python keeps it so: then
+    ``_thread.interrupt_main`` does nothing, and the commands the tests start inherit the
+    ignored signal too, so every test that ends a live session with Ctrl-C waited for ever
+    (issue 25: the MJPEG test under load). With Python's own handler installed here, a
+    child gets SIGINT back at its default on exec, as a handled signal always does.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import _thread
 import http.server
 import json
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -88,6 +89,8 @@ def _jpegs() -> Iterator[bytes]:
 
 def _ctrl_c_after(done: threading.Event, extra_s: float) -> None:
     """Ctrl-C for the monitor once the stream has ended (it would reconnect for ever)."""
+    # with SIGINT ignored (inherited from a background job) interrupt_main does nothing
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
     def wait() -> None:
         done.wait(DURATION_S + 60.0)

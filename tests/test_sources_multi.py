@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import _thread
+import signal
 import sys
 import threading
 import time
@@ -90,6 +91,7 @@ def test_close_ends_a_session_whose_camera_is_reconnecting() -> None:
 
 def test_ctrl_c_reaches_the_consumer_while_the_camera_reconnects() -> None:
     """A Ctrl-C without a signal (as the tests send) is seen between back-off attempts."""
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # conftest.py
     merged = MultiSource({Modality.RGB: _reconnecting_camera()})
     lost = threading.Event()
     threading.Thread(
