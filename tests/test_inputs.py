@@ -48,6 +48,8 @@ def test_only_scheme_slash_slash_is_a_url(spec: str, scheme: str) -> None:
 def test_local_paths_of_sources() -> None:
     assert local_path("file:///abs/a%20b.mp4") == Path("/abs/a b.mp4")
     assert local_path("file://localhost/abs/x.mp4") == Path("/abs/x.mp4")
+    assert local_path("file:///data/run.mcap:/camera/image") == Path("/data/run.mcap")
+    assert local_path("run.mcap:/camera/image") == Path("run.mcap")
     assert local_path(NAME) == Path(NAME)
     for remote in ("rtsp://robot/front", "camera:0", "/dev/video2", "ros2:/camera/image"):
         assert local_path(remote) is None, remote

@@ -76,8 +76,8 @@ def local_path(spec: str | Path) -> Path | None:
     text = str(spec)
     scheme = url_scheme(text)
     if scheme == "file":
-        return Path(file_url_path(text))
-    if scheme or is_ros2(text) or is_camera(text):
+        text = file_url_path(text)
+    elif scheme or is_ros2(text) or is_camera(text):
         return None
     return Path(split_bag_topic(text)[0])
 
