@@ -56,7 +56,7 @@ def _ros2_section(
     """The report's ``ros2`` field: how the session talked to ROS 2."""
     from rrmon.sinks.ros2 import TOPICS, namespace_prefix
     from rrmon.sources.dds import domain_id
-    from rrmon.sources.ros2 import SENSOR_DATA
+    from rrmon.sources.topic import SENSOR_DATA
 
     ns = namespace_prefix(namespace or "/rrmon")
     return {
@@ -175,16 +175,17 @@ def monitor_command(
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
     from rrmon.casualty import parse_location
-    from rrmon.commands.analyze import kept_telemetry, telemetry_context, warn
+    from rrmon.commands.analyze import kept_telemetry, telemetry_context
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
+    from rrmon.commands.summary import warn
     from rrmon.destinations import Outputs, check_destinations
+    from rrmon.inputs import is_ros2
     from rrmon.live import Monitor, run_monitor
     from rrmon.modality import ModalitySwitcher, choose_modality
     from rrmon.outputs import OUT_FILES, write_outputs
     from rrmon.sinks.foxglove import check_mcap_path, parse_endpoint
     from rrmon.sinks.jsonl import JsonlSink
     from rrmon.sinks.terminal import LiveDisplay
-    from rrmon.sources import is_ros2
     from rrmon.sources.multi import MultiSource, paced
     from rrmon.sources.ros2 import resolve_transport
 
@@ -392,7 +393,7 @@ def monitor_command(
 
 def _geo(source: str | None, fix: str | None, info: str | None, heading: Any, where: Any) -> Any:
     """The input bag's fixes and intrinsics (``rrmon.sources.navsat``), read up front."""
-    from rrmon.sources import split_bag_topic
+    from rrmon.inputs import split_bag_topic
     from rrmon.sources.navsat import read_geo
 
     if fix is None or info is None or heading is None:
