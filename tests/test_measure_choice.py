@@ -3,8 +3,8 @@
 Frames are drawn here, so the truth is exact: a textured garment that moves with the
 breath (displacement sees it; the intensity of a block changes only through the texture's
 gradient, which a sideways sway drives too) and a plain garment whose breathing shows only
-as shading (no texture: no displacement can be measured), in front of a still room. Both run through the engine
-with a fixed ROI, exactly as ``rrmon analyze --roi`` does.
+as shading (no texture: no displacement can be measured), in front of a still room. Both
+run through the engine with a fixed ROI, exactly as ``rrmon analyze --roi`` does.
 """
 
 from __future__ import annotations
