@@ -174,6 +174,9 @@ def cross_window_check(
 
 
 SLOWEST_BPM = 3.0  # below this a window's 25 s hold too few cycles to show a peak
+# A breathing waveform's second harmonic has at most half the fundamental's amplitude
+# (inspiration shorter than expiration, 1:2, puts it near 0.4), so a quarter of its power.
+HARMONIC_MAX = 4.0
 
 
 def below_band(
@@ -182,13 +185,13 @@ def below_band(
     """Whether the window's in-band rate is the harmonic of breathing below the band.
 
     ``raw`` (n, k) are the retained blocks' signals before the band-pass, the window with
-    its history. Breathing at 5–7 BPM puts its second (or third) harmonic inside 8–35 BPM,
-    where it passes for the rate; the subharmonic tests of §III-E cannot correct to a
-    rate outside the band. Here the unfiltered spectrum (linear trend removed, Hann,
-    z-normalised blocks averaged) is read at rr/2 and rr/3 below the band's low edge: a
-    peak there (prominent by half its height, which the slope of slow drift is not),
-    within half a frequency bin, at least as strong as the rate itself, is the
-    fundamental (a breathing waveform's harmonics are weaker than it).
+    its history. Breathing at 5–7 BPM puts its second harmonic inside 8–35 BPM, where it
+    passes for the rate; the subharmonic tests of §III-E cannot correct to a rate
+    outside the band. Here the unfiltered spectrum (linear trend removed, Hann,
+    z-normalised blocks averaged) is read at rr/2 below the band's low edge: a peak
+    there (prominent by half its height, which the slope of slow drift is not), within
+    half a frequency bin, with ``HARMONIC_MAX`` times the power at the rate, is the
+    fundamental and the rate its harmonic.
 
     Examples
     --------
@@ -216,8 +219,5 @@ def below_band(
         return float(power[near].max()) if near.size else 0.0
 
     at_rate = max(peak_near(rr_bpm / 60.0), float(np.interp(rr_bpm / 60.0, f, power)))
-    for k in (2, 3):
-        sub = rr_bpm / k
-        if SLOWEST_BPM <= sub < band_bpm[0] and peak_near(sub / 60.0) >= at_rate:
-            return True
-    return False
+    sub = rr_bpm / 2
+    return SLOWEST_BPM <= sub < band_bpm[0] and peak_near(sub / 60.0) >= HARMONIC_MAX * at_rate
