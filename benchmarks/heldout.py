@@ -4,8 +4,11 @@
 
 Issue 21, item 5. One small grid of simulated videos per split (640×360, 10 fps; the
 paper's 70 s protocol over modality × distance × pose, steady rates 8–32 BPM, a still
-person, an empty room, lying subjects), rendered by the working tree's simulator and
-cached in ``benchmarks/.cache/heldout-v<N>``. Each video is analysed by every pinned
+person, an empty room, lying subjects), rendered by the working tree's simulator with
+the domain randomisation of ``rrmon.simulate.randomize`` (subject, garment, room,
+compression, noise, defocus, light drawn from the seed; the tune and held-out seeds
+share no subject, room or garment) and cached in ``benchmarks/.cache/heldout-videos/
+<hash of src/rrmon/simulate>``. Each video is analysed by every pinned
 release (``RELEASES``, materialised as detached git worktrees under
 ``benchmarks/.cache/releases/<sha>``) and by the working tree, each through its own
 command line (``python -m rrmon analyze VIDEO --json OUT --modality M --platform P``
@@ -31,6 +34,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +46,6 @@ from accuracy import (  # noqa: E402  (a sibling script, not a package)
     _fmt,
     _pct,
     commit_id,
-    empty_room,
     event_scores,
     holds_of,
     window_scores,
@@ -50,12 +53,12 @@ from accuracy import (  # noqa: E402  (a sibling script, not a package)
 )
 
 from rrmon.config import Modality  # noqa: E402
+from rrmon.simulate.randomize import SPLITS, Variation, draw, seeds, split_of  # noqa: E402
 from rrmon.simulate.scenario import SIMULATOR_VERSION  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 REPO = ROOT.parent
 CACHE = ROOT / ".cache"
-VIDEOS = CACHE / f"heldout-v{SIMULATOR_VERSION}"
 RESULTS = CACHE / "heldout-results"
 RELEASES_DIR = CACHE / "releases"
 PYTHON = Path(sys.executable)  # the venv that runs the benchmark runs every tree
@@ -63,9 +66,9 @@ PYTHON = Path(sys.executable)  # the venv that runs the benchmark runs every tre
 # (issue 21), f7dbf97 is the last release.
 RELEASES = ("f53eccf", "f7dbf97")
 WORKING = "working tree"
-SPLITS = ("tune", "heldout")
-SPLIT_SEED = {"tune": 21_000, "heldout": 22_000}
+FIRST_SEED = 21_000  # each split takes its seeds (randomize.split_of) from here on
 JOBS = 2
+RESOLUTION, FPS = (640, 360), 10.0
 TIMEOUT_S = 1800.0
 BREATHING_KINDS = ("protocol", "steady")
 # (kind, modality, distance m, pose, breathing, duration s); the seed comes from the split.
@@ -95,9 +98,10 @@ QUICK = (0, 1, 2, 5, 9, 12, 15, 16, 18, 19, 20, 21)
 def grid(split: str, quick: bool = False) -> list[dict]:
     """The split's sessions, each a dict of scenario fields plus ``kind`` and ``split``."""
     out = []
+    own = seeds(split, len(CELLS), FIRST_SEED)
     for i in QUICK if quick else range(len(CELLS)):
         kind, mod, d, pose, breathing, dur = CELLS[i]
-        seed = SPLIT_SEED[split] + i
+        seed = own[i]
         out.append(dict(split=split, kind=kind, modality=mod, distance_m=float(d), pose=pose,
                         breathing=breathing, duration_s=dur, seed=seed))  # fmt: skip
     return out
@@ -120,32 +124,67 @@ def video_name(cell: dict) -> str:
     )
 
 
-def video_for(cell: dict) -> tuple[Path, dict]:
-    """Render (or reuse) the cell's video with the working tree's simulator."""
+def video_for(cell: dict, videos: Path) -> tuple[Path, dict]:
+    """Render (or reuse) the cell's video in ``videos`` with the working tree's simulator,
+    randomised from its seed."""
     from rrmon.simulate import Scenario, simulate
 
-    path = VIDEOS / video_name(cell)
+    assert split_of(cell["seed"]) == cell["split"]
+    path = videos / video_name(cell)
     side = path.with_suffix(".json")
     if not side.exists():
-        VIDEOS.mkdir(parents=True, exist_ok=True)
+        videos.mkdir(parents=True, exist_ok=True)
+        person, variation = draw(cell["seed"])
         if cell["kind"] == "empty":
-            return path, empty_room(path, cell["duration_s"], cell["seed"])
+            return path, empty_room(path, cell, variation)
         mod = cell["modality"]
         simulate(
             Scenario(
                 modality=Modality(mod),
                 environment=ENV[mod],
-                resolution=(640, 360) if mod != "thermal" else None,
-                fps=10.0,
+                resolution=RESOLUTION if mod != "thermal" else None,
+                fps=FPS,
                 distance_m=cell["distance_m"],
                 pose=cell["pose"],
                 breathing=cell["breathing"],
                 duration_s=cell["duration_s"],
                 seed=cell["seed"],
+                person=person,
+                variation=variation,
             ),
             path,
         )
     return path, json.loads(side.read_text())
+
+
+def empty_room(path: Path, cell: dict, var: Variation) -> dict:
+    """The split's room with nobody in it, through the same sensor, optics, shake and
+    encoder as the other videos (the simulator needs a subject, so assembled here)."""
+    from rrmon.simulate.background import ROOMS, render_background
+    from rrmon.simulate.cameras import camera_for
+    from rrmon.simulate.encode import CRF, H264Writer
+    from rrmon.simulate.motion import exposed_shake
+    from rrmon.simulate.render import Renderer
+    from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
+
+    mod, seed = Modality(cell["modality"]), cell["seed"]
+    cam = camera_for(mod).with_output(RESOLUTION, FPS)
+    env = ENVIRONMENTS[ENV[mod.value]]
+    room = ROOMS[var.room] if var.room else None
+    back = render_background(cam, 3.0, -0.05, env.outdoor, env.daylight, seed, room)
+    layers = var.layers(sensor_layers(cam, [], back, env, seed), cam, seed)
+    times = np.arange(int(cell["duration_s"] * FPS)) / FPS
+    gain, noise, exposure = light_track(cam, env, times, None, 3.0, layers.gain)
+    shake = exposed_shake(times, exposure, cam.focal_px, cam.quadruped, seed)
+    renderer = Renderer(cam, [], layers, seed, [])
+    tmp = path.with_suffix(".part.mp4")
+    with H264Writer(tmp, cam.width, cam.height, FPS, crf=var.crf or CRF) as writer:
+        for i in range(times.size):
+            writer.write(renderer.render([], [], shake[i], float(gain[i]), float(noise[i])))
+    tmp.replace(path)
+    truth = {"truth": {"expected_rr_bpm": None, "phase": [], "rate_bpm": []}}
+    path.with_suffix(".json").write_text(json.dumps({**truth, "variation": asdict(var)}))
+    return truth
 
 
 def _git(*args: str) -> str:
@@ -173,6 +212,14 @@ def src_hash(tree: Path) -> str:
     for p in sorted(src.rglob("*")):
         if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc":
             h.update(str(p.relative_to(src)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def simulator_hash() -> str:
+    """A hash of the simulator's sources (videos are cached by it) and of this grid."""
+    h = hashlib.sha1(repr((CELLS, FIRST_SEED, RESOLUTION, FPS)).encode())
+    for p in sorted((REPO / "src" / "rrmon" / "simulate").glob("*.py")):
+        h.update(p.read_bytes())
     return h.hexdigest()[:12]
 
 
@@ -219,6 +266,7 @@ def make_row(cell: dict, path: Path, truth: dict, reports: dict[str, dict]) -> d
     expected = t["expected_rr_bpm"] if cell["kind"] not in ("still", "empty") else None
     row = {**cell, "video": path.name, "cell": cell_key(cell), "expected": expected}
     row["holds"] = holds_of(truth) if t["phase"] else []
+    row["look"] = look(truth)
     row["results"] = {}
     for name, report in reports.items():
         res = normalised(report)
@@ -226,6 +274,19 @@ def make_row(cell: dict, path: Path, truth: dict, reports: dict[str, dict]) -> d
             w["phase"], w["true_bpm"], w["hold_share"] = window_truth(w, truth)
         row["results"][name] = res
     return row
+
+
+def look(truth: dict) -> str:
+    """The randomised look of a video, from its sidecar: subject, garment, room, CRF,
+    noise scale, defocus and light."""
+    scenario = truth.get("scenario") or {}
+    v = scenario.get("variation") or truth.get("variation")
+    if not v:
+        return "default"
+    light = f"{v['lighting']} {v['light_strength']:g}" if v["lighting"] != "even" else "even"
+    who = scenario.get("person") or "nobody"
+    return (f"{who}, {v['garment']}, {v['room']}, CRF {v['crf']}, noise ×{v['noise_scale']:g}, "
+            f"defocus {v['defocus_px']:g} px, {light}")  # fmt: skip
 
 
 def _breathing(r: dict) -> bool:
@@ -419,19 +480,29 @@ def summarize(rows: list[dict], names: list[str], meta: dict) -> str:
             row = [key, truth, *(_cell_text(cells[n][key]) for n in names)]
             row += [_delta(c, cells[n][key]) for n in deltas]
             lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "## Videos", "", "| split | video | cell | truth |", "|---|---|---|---|"]
+    lines += [
+        "",
+        "## Videos",
+        "",
+        "| split | video | cell | truth | look |",
+        "|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['split']} | {r['video']} | {r['cell']} | {_fmt(r['expected'], 1)} |")
+        lines.append(
+            f"| {r['split']} | {r['video']} | {r['cell']} | {_fmt(r['expected'], 1)} "
+            f"| {r['look']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def run(splits: Iterable[str], quick: bool) -> tuple[list[dict], list[str], dict]:
     t_start = time.perf_counter()
     cells = [c for sp in splits for c in grid(sp, quick)]
+    where = CACHE / "heldout-videos" / simulator_hash()
     videos = []
     t0 = time.perf_counter()
     for c in cells:
-        videos.append(video_for(c))
+        videos.append(video_for(c, where))
     render_s = time.perf_counter() - t0
     trees = {pin: release_tree(pin) for pin in RELEASES}
     trees[WORKING] = REPO

@@ -22,6 +22,48 @@ SKY_M = 1000.0
 
 
 @dataclass(frozen=True, slots=True)
+class Room:
+    """A room's look, overriding the seed's (``rrmon.simulate.randomize``).
+
+    ``wall`` and ``floor`` colours (0–1; outdoors the facade and the paving),
+    ``pattern`` of the wall (``plain``, ``brick``, ``stripes``, ``panels``), ``texture``
+    the amplitude of its fine texture (the default room's is 0.03) and ``tile_m`` the
+    floor tiles' size.
+    """
+
+    wall: tuple[float, float, float]
+    floor: tuple[float, float, float]
+    pattern: str = "plain"
+    texture: float = 0.03
+    tile_m: float = 0.6
+
+
+ROOMS: dict[str, Room] = {
+    "plaster": Room((0.86, 0.82, 0.7), (0.5, 0.42, 0.34), "plain", 0.05, 0.4),
+    "blue-brick": Room((0.5, 0.58, 0.66), (0.4, 0.4, 0.42), "brick", 0.06, 0.5),
+    "green-stripes": Room((0.55, 0.68, 0.5), (0.62, 0.6, 0.55), "stripes", 0.02, 0.3),
+    "white-panels": Room((0.92, 0.92, 0.9), (0.3, 0.3, 0.32), "panels", 0.015, 0.8),
+    "red-brick": Room((0.62, 0.32, 0.24), (0.55, 0.52, 0.48), "brick", 0.08, 0.6),
+    "concrete": Room((0.6, 0.6, 0.58), (0.45, 0.45, 0.44), "plain", 0.12, 1.0),
+}
+
+
+def _wall_pattern(pattern: str, world_x: np.ndarray, world_h: np.ndarray) -> np.ndarray:
+    """Relative brightness (1 = wall colour) of a wall pattern in world metres."""
+    if pattern == "brick":
+        row = np.floor(world_h / 0.075)
+        x = world_x + 0.11 * np.mod(row, 2)
+        joint = (np.mod(world_h, 0.075) < 0.012) | (np.mod(x, 0.22) < 0.012)
+        return np.where(joint, 0.7, 1.0).astype(np.float32)
+    if pattern == "stripes":
+        return np.where(np.mod(world_x, 0.16) < 0.08, 0.85, 1.0).astype(np.float32)
+    if pattern == "panels":
+        seam = (np.mod(world_x, 1.2) < 0.02) | (np.abs(world_h - 1.0) < 0.015)
+        return np.where(seam, 0.8, 1.0).astype(np.float32)
+    return np.ones_like(world_x, np.float32)
+
+
+@dataclass(frozen=True, slots=True)
 class Background:
     """H×W×3 float32 colour (0–1), H×W depth in metres, H×W temperature in °C."""
 
@@ -39,7 +81,13 @@ def _texture(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) 
 
 
 def render_background(
-    camera: Camera, distance_m: float, pitch_rad: float, outdoor: bool, warm: bool, seed: int
+    camera: Camera,
+    distance_m: float,
+    pitch_rad: float,
+    outdoor: bool,
+    warm: bool,
+    seed: int,
+    room: Room | None = None,
 ) -> Background:
     """Background seen by ``camera`` aimed at ``pitch_rad`` with the subject at ``distance_m``.
 
@@ -47,6 +95,8 @@ def render_background(
     ----------
     warm:
         Daytime outdoors (sun-warmed ground) rather than night; no effect indoors.
+    room:
+        Colours, wall pattern and texture overriding the seed's (``None``: the seed's).
     """
     layout = np.random.default_rng([seed, 11])
     tex_rng = np.random.default_rng([seed, 12, camera.width, camera.height])
@@ -72,22 +122,30 @@ def render_background(
         sky = ~on_ground & (world_h > layout.uniform(9.0, 14.0))
         facade = ~on_ground & ~sky
         wall_col = np.array(layout.choice([(0.62, 0.55, 0.48), (0.55, 0.57, 0.6)]), np.float32)
-        rgb[:] = wall_col
+        rgb[:] = wall_col if room is None else room.wall
+        if room is not None:
+            rgb *= _wall_pattern(room.pattern, world_x, world_h)[..., None]
         windows = ((np.mod(world_x, 3.0) < 1.6) & (np.mod(world_h, 3.2) > 1.2)).astype(np.float32)
         rgb -= 0.25 * windows[..., None]
         rgb[sky] = (0.62, 0.74, 0.9)
         paving = 0.45 + 0.04 * ((np.mod(ground_x, 0.8) < 0.03) | (np.mod(ground_z, 0.8) < 0.03))
-        rgb[on_ground] = np.array((0.5, 0.49, 0.47), np.float32) * paving[on_ground, None] / 0.45
+        ground = (0.5, 0.49, 0.47) if room is None else room.floor
+        rgb[on_ground] = np.array(ground, np.float32) * paving[on_ground, None] / 0.45
         temp[:] = 18.0 if warm else 9.0
         temp[on_ground] = 27.0 if warm else 11.0
         temp[sky] = -5.0 if warm else -15.0
         depth[sky] = SKY_M
-        rgb[facade | on_ground] *= (1.0 + 0.05 * fine[facade | on_ground])[:, None]
+        amp = 0.05 if room is None else room.texture
+        rgb[facade | on_ground] *= (1.0 + amp * fine[facade | on_ground])[:, None]
     else:
         wall_col = np.array(
             layout.choice([(0.82, 0.8, 0.74), (0.72, 0.78, 0.8), (0.8, 0.74, 0.68)]), np.float32
         )
-        rgb[:] = wall_col * (1.0 + 0.03 * fine)[..., None]
+        if room is None:
+            rgb[:] = wall_col * (1.0 + 0.03 * fine)[..., None]
+        else:
+            pattern = _wall_pattern(room.pattern, world_x, world_h)
+            rgb[:] = np.float32(room.wall) * (pattern * (1.0 + room.texture * fine))[..., None]
         temp[:] = 21.0 + 0.3 * fine
         door_x = layout.uniform(-2.5, 2.5)
         door = (np.abs(world_x - door_x) < 0.45) & (world_h < 2.05) & ~on_ground
@@ -96,8 +154,10 @@ def render_background(
         board_x = door_x + layout.choice([-1.0, 1.0]) * layout.uniform(1.5, 2.5)
         board = (np.abs(world_x - board_x) < 0.6) & (np.abs(world_h - 1.5) < 0.4) & ~on_ground
         rgb[board] = (0.25, 0.4, 0.3)
-        tiles = (np.mod(ground_x, 0.6) < 0.015) | (np.mod(ground_z, 0.6) < 0.015)
-        floor = np.array((0.55, 0.52, 0.48), np.float32) * (1.0 - 0.25 * tiles[..., None])
+        tile = 0.6 if room is None else room.tile_m
+        tiles = (np.mod(ground_x, tile) < 0.015) | (np.mod(ground_z, tile) < 0.015)
+        tone = (0.55, 0.52, 0.48) if room is None else room.floor
+        floor = np.array(tone, np.float32) * (1.0 - 0.25 * tiles[..., None])
         rgb[on_ground] = floor[on_ground] * (1.0 + 0.04 * fine[on_ground])[:, None]
         temp[on_ground] = 19.5
     # objects far away look smoother: blur a little with depth so textures do not alias

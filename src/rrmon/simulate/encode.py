@@ -23,14 +23,22 @@ PRESET = "ultrafast"  # x264 "fast" needs minutes for 70 s of noisy 1080p on 2 c
 class H264Writer:
     """Write I420 frames of one size to an MP4 file; use as a context manager."""
 
-    def __init__(self, path: Path, width: int, height: int, fps: float, preset: str = PRESET):
+    def __init__(
+        self,
+        path: Path,
+        width: int,
+        height: int,
+        fps: float,
+        preset: str = PRESET,
+        crf: int = CRF,
+    ):
         self.rate = Fraction(fps).limit_denominator(1001)
         self.container = av.open(str(path), mode="w")
         stream = self.container.add_stream("libx264", rate=self.rate)
         stream.width, stream.height = width, height
         stream.pix_fmt = "yuv420p"
         stream.codec_context.time_base = 1 / self.rate
-        stream.options = {"crf": str(CRF), "preset": preset}
+        stream.options = {"crf": str(crf), "preset": preset}
         self.stream = stream
         self.count = 0
         self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=4)

@@ -85,6 +85,51 @@ _BUNDLED: dict[str, tuple[tuple[int, int, int, int], tuple[tuple[int, int, float
             (895, 720, 0.0),
         ),
     ),
+    # the other people of the two photographs ("NAME#k": detection k, by confidence)
+    "bus.jpg#2": (
+        (222, 405, 343, 859),
+        (
+            (293, 451, 0.99),
+            (298, 442, 0.93),
+            (283, 443, 0.98),
+            (304, 446, 0.55),
+            (265, 449, 0.91),
+            (318, 495, 1.0),
+            (251, 499, 1.0),
+            (329, 554, 0.95),
+            (251, 575, 0.98),
+            (279, 535, 0.91),
+            (252, 616, 0.95),
+            (303, 630, 1.0),
+            (259, 630, 1.0),
+            (301, 724, 1.0),
+            (261, 718, 1.0),
+            (288, 806, 0.98),
+            (261, 805, 0.98),
+        ),
+    ),
+    "zidane.jpg#0": (
+        (139, 204, 1041, 714),
+        (
+            (652, 358, 0.98),
+            (659, 332, 0.47),
+            (627, 327, 0.99),
+            (618, 333, 0.01),
+            (529, 318, 1.0),
+            (631, 427, 1.0),
+            (350, 420, 0.96),
+            (825, 508, 0.96),
+            (211, 594, 0.56),
+            (968, 544, 0.87),
+            (307, 714, 0.5),
+            (499, 711, 0.35),
+            (319, 718, 0.12),
+            (509, 598, 0.01),
+            (265, 612, 0.0),
+            (513, 712, 0.0),
+            (297, 720, 0.0),
+        ),
+    ),
 }
 DEFAULT_PERSON = "bus.jpg"
 
@@ -145,7 +190,7 @@ def _asset(name: str) -> Path:
     spec = importlib.util.find_spec("ultralytics")
     if spec is None or spec.origin is None:
         raise InputError(f"{name}: the ultralytics package (which ships it) is not installed")
-    return Path(spec.origin).parent / "assets" / name
+    return Path(spec.origin).parent / "assets" / name.partition("#")[0]
 
 
 def _detect(image: np.ndarray, path: Path) -> tuple[tuple[int, int, int, int], np.ndarray]:
@@ -220,7 +265,8 @@ def load_subject(person: str | Path | None = None) -> Subject:
     Parameters
     ----------
     person:
-        ``None``, a bundled asset name (``bus.jpg``, ``zidane.jpg``) or an image path.
+        ``None``, a bundled asset name (``bus.jpg``, ``zidane.jpg``, or another person
+        of them: ``bus.jpg#2``, ``zidane.jpg#0``) or an image path.
     """
     name = str(person) if person is not None else DEFAULT_PERSON
     if name in _BUNDLED and not Path(name).is_file():
@@ -250,4 +296,5 @@ def load_subject(person: str | Path | None = None) -> Subject:
     kp_crop[:, 0] -= cx0
     kp_crop[:, 1] -= cy0
     alpha = _matte(crop, (x0 - cx0, y0 - cy0, x1 - cx0, y1 - cy0), kp_crop)
-    return Subject(crop, alpha, kp_crop[:, :2].astype(np.float32), kp_crop[:, 2].copy(), path.name)
+    source = name if name in _BUNDLED else path.name
+    return Subject(crop, alpha, kp_crop[:, :2].astype(np.float32), kp_crop[:, 2].copy(), source)

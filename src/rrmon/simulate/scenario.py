@@ -47,14 +47,15 @@ import numpy as np
 from rrmon.config import Modality
 from rrmon.errors import UsageError
 from rrmon.simulate import breathing as breathing_mod
-from rrmon.simulate.background import render_background
+from rrmon.simulate.background import ROOMS, render_background
 from rrmon.simulate.cameras import CAMERAS, Camera, camera_for, platform_for
 from rrmon.simulate.crowd import MAX_PEOPLE, PersonSpec, check_lying, layout
-from rrmon.simulate.encode import H264Writer
+from rrmon.simulate.encode import CRF, H264Writer
 from rrmon.simulate.lying import LyingPose
 from rrmon.simulate.motion import exposed_shake, illumination_drift
 from rrmon.simulate.person import L_HIP, L_SHOULDER, R_HIP, R_SHOULDER, Subject, load_subject
 from rrmon.simulate.physiology import BodyMotion, body_motion
+from rrmon.simulate.randomize import Variation
 from rrmon.simulate.render import Renderer
 from rrmon.simulate.scene import POSES, Placement, place
 from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
@@ -95,6 +96,9 @@ class Scenario:
     sway:
         Scale of everyone's postural sway (``rrmon.simulate.physiology``): 1 is the
         documented physiological amount, 0 a body that stands perfectly still.
+    variation:
+        Garment, room, compression, noise, defocus and light of the session
+        (``rrmon.simulate.randomize``); ``None`` renders the default look.
     """
 
     modality: Modality = Modality.RGB
@@ -114,6 +118,7 @@ class Scenario:
     cover: str | None = None
     others: tuple[PersonSpec, ...] = ()
     sway: float = 1.0
+    variation: Variation | None = None
 
     def validated(self) -> Scenario:
         """This scenario, checked; raises ``UsageError`` with a message for a person."""
@@ -157,6 +162,8 @@ class Scenario:
             raise UsageError(f"at most {MAX_PEOPLE} people in a scene, got {1 + len(self.others)}")
         for other in self.others:
             other.validated(self.duration_s)
+        if self.variation is not None:
+            self.variation.validated()
         return self
 
     def resolved_camera(self) -> Camera:
@@ -340,12 +347,19 @@ def _render(
     actors = _cast(scenario, camera, breaths)
     primary = actors[0]
     far = max(a.placement.distance_m for a in actors)
+    var = scenario.variation
+    room = ROOMS[var.room] if var is not None and var.room is not None else None
     background = render_background(
-        camera, far, primary.placement.pitch_rad, env.outdoor, env.daylight, scenario.seed
+        camera, far, primary.placement.pitch_rad, env.outdoor, env.daylight, scenario.seed, room
     )
     order = sorted(range(len(actors)), key=lambda k: -actors[k].placement.distance_m)
     drawn = [actors[k] for k in order]
-    layers = sensor_layers(camera, [a.placement for a in drawn], background, env, scenario.seed)
+    placed = [a.placement for a in drawn]
+    if var is not None:
+        placed = var.dress(placed, camera, scenario.seed)
+    layers = sensor_layers(camera, placed, background, env, scenario.seed)
+    if var is not None:
+        layers = var.layers(layers, camera, scenario.seed)
     n = max(1, int(round(scenario.duration_s * camera.fps)))
     times = np.arange(n) / camera.fps
     gain, noise, exposure = light_track(
@@ -364,12 +378,13 @@ def _render(
         rises.append(rise)
         sways.append(sway)
         reach.append(float(np.abs(rise).max()) * per_mm + float(np.abs(sway).max()) + 1.0)
-    renderer = Renderer(camera, [a.placement for a in drawn], layers, scenario.seed, reach)
+    renderer = Renderer(camera, placed, layers, scenario.seed, reach)
     target = writer_path or out
     target.parent.mkdir(parents=True, exist_ok=True)
     brightness = np.empty(n)
     h = camera.height
-    with H264Writer(target, camera.width, camera.height, camera.fps) as writer:
+    crf = var.crf if var is not None and var.crf is not None else CRF
+    with H264Writer(target, camera.width, camera.height, camera.fps, crf=crf) as writer:
         for i in range(n):
             buf = renderer.render(
                 [float(r[i]) for r in rises],
