@@ -13,8 +13,8 @@ release (``RELEASES``, materialised as detached git worktrees under
 ``benchmarks/.cache/releases/<sha>``) and by the working tree, each through its own
 command line (``python -m rrmon analyze VIDEO --json OUT --modality M --platform P``
 with ``PYTHONPATH=<tree>/src``), two at a time. A result is cached under a hash of the tree's
-``src/`` (so a working tree equal to a release shares its results) and the video's
-digest; a rerun only analyses what changed.
+``src/`` without the simulator (so a working tree whose analysis equals a release's
+shares its results) and the video's digest; a rerun only analyses what changed.
 
 Scored as the maintainers' held-out table of issue 21, per split and per cell
 (modality × distance × kind), with the window and event scores of
@@ -206,10 +206,14 @@ def release_tree(pin: str) -> Path:
 
 
 def src_hash(tree: Path) -> str:
-    """A hash of every file under ``tree/src`` (caches are keyed by it)."""
+    """A hash of the files under ``tree/src`` that analyse (reports are cached by it):
+    all but the simulator's, which renders the videos and never analyses them."""
     h = hashlib.sha1()
     src = tree / "src"
+    sim = src / "rrmon" / "simulate"
     for p in sorted(src.rglob("*")):
+        if p.is_relative_to(sim):
+            continue
         if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc":
             h.update(str(p.relative_to(src)).encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:12]
