@@ -14,6 +14,7 @@ from rrmon.config import Modality
 from rrmon.errors import UsageError
 from rrmon.simulate.cameras import CAMERAS, Camera, camera_for
 from rrmon.simulate.lying import COVERS, HEADS, ORIENTATIONS
+from rrmon.simulate.randomize import Variation
 from rrmon.simulate.scene import POSES
 from rrmon.simulate.sensors import ENVIRONMENTS
 
@@ -105,6 +106,9 @@ class Scenario:
     sway:
         Scale of everyone's postural sway (``rrmon.simulate.physiology``): 1 is the
         documented physiological amount, 0 a body that stands perfectly still.
+    variation:
+        Garment, room, compression, noise, defocus and light of the session
+        (``rrmon.simulate.randomize``); ``None`` renders the default look.
     """
 
     modality: Modality = Modality.RGB
@@ -124,6 +128,7 @@ class Scenario:
     cover: str | None = None
     others: tuple[PersonSpec, ...] = ()
     sway: float = 1.0
+    variation: Variation | None = None
 
     def validated(self) -> Scenario:
         """This scenario, checked; raises ``UsageError`` with a message for a person."""
@@ -167,6 +172,8 @@ class Scenario:
             raise UsageError(f"at most {MAX_PEOPLE} people in a scene, got {1 + len(self.others)}")
         for other in self.others:
             other.validated(self.duration_s)
+        if self.variation is not None:
+            self.variation.validated()
         return self
 
     def resolved_camera(self) -> Camera:
