@@ -267,3 +267,54 @@ def test_without_a_pose_model_all_but_the_blocks_is_blurred(
     y, x = int(ys.min()), int(xs.min())  # the top-left block's corner
     inner = (slice(y + 3, y + 17), slice(x + 3, x + 17))
     assert np.array_equal(written[inner], original[inner])
+
+
+# --- the live overlay: Foxglove's /rrmon/roi (issue 24, item 5) -----------------------
+
+
+def _mcap_images(path: Path) -> list[np.ndarray]:
+    """The ``/rrmon/roi`` overlays of an MCAP recording, decoded (RGB)."""
+    from mcap.reader import make_reader
+    from test_sinks_foxglove import _protobuf_fields
+
+    images = []
+    with path.open("rb") as fh:
+        for _schema, _channel, message in make_reader(fh).iter_messages(topics=["/rrmon/roi"]):
+            jpeg = _protobuf_fields(message.data)[2]  # foxglove.CompressedImage.data
+            bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            images.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return images
+
+
+def _grid_lines(roi: tuple[int, int, int, int], shape: tuple[int, int]) -> np.ndarray:
+    """The pixels near the ROI's outline and its blocks' outlines (drawn after the blur)."""
+    from rrmon.extract import chest_grid
+
+    drawn = np.zeros(shape, np.uint8)
+    for x0, y0, x1, y1 in [roi, *chest_grid(roi, shape, SignalConfig()).boxes()]:
+        cv2.rectangle(drawn, (x0, y0), (x1 - 1, y1 - 1), 1, 1)
+    return cv2.dilate(drawn, np.ones((9, 9), np.uint8)).astype(bool)
+
+
+@pytest.mark.slow
+def test_the_live_overlay_blurs_faces_in_a_fixed_roi(zidane, zidane_faces, tmp_path):
+    """``monitor --roi --mcap``: the recorded overlays showed both faces sharp (item 5)."""
+    from test_faults_input import run_cli
+
+    video, original = zidane
+    detail = {}
+    for name, extra in (("blurred", []), ("raw", ["--no-blur"])):
+        rec = tmp_path / f"{name}.mcap"
+        result = run_cli(
+            "monitor", str(video), "--roi", "0,0,1,1", "--mcap", str(rec), "-q", *extra
+        )
+        assert result.returncode == 0, result.stderr
+        images = _mcap_images(rec)
+        assert images
+        skip = _grid_lines((0, 0, *ZIDANE_SIZE), original.shape[:2])
+        detail[name] = [
+            [_detail(img, face, skip) / _detail(original, face, skip) for face in zidane_faces]
+            for img in images
+        ]
+    assert all(r < 0.25 for ratios in detail["blurred"] for r in ratios), detail
+    assert all(r > 0.5 for ratios in detail["raw"] for r in ratios), detail  # JPEG keeps detail

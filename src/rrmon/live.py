@@ -28,9 +28,10 @@ from rrmon.aggregate import WindowLog, decide_status, rolling_rr
 from rrmon.breathing import Event
 from rrmon.config import Modality, Profile
 from rrmon.engine import Engine
-from rrmon.frames import Frame
+from rrmon.frames import Box, Frame
 from rrmon.jsonfmt import rounded
 from rrmon.modality import ModalitySwitcher, Switch
+from rrmon.pose import Person
 from rrmon.report import build_report
 from rrmon.sinks import ImageSink, Record, Sink
 from rrmon.sources import SourceEvent
@@ -61,7 +62,8 @@ class Monitor:
     """Drives the engine(s) of a live session and turns windows into update records.
 
     ``engine_for(modality)`` builds an engine (``rrmon.analysis.build_engine``); a new one
-    starts when ``switcher`` moves the session to another camera.
+    starts when ``switcher`` moves the session to another camera. ``blur``: the ROI
+    overlay is blurred outside what was measured (False: ``--no-blur``).
     """
 
     def __init__(
@@ -72,8 +74,10 @@ class Monitor:
         reason: str,
         sinks: Sequence[Sink] = (),
         switcher: ModalitySwitcher | None = None,
+        blur: bool = True,
     ) -> None:
         self.profile = profile
+        self.blur = blur
         self.horizon_s = profile.rate.horizon_s
         self._engine_for = engine_for
         self.sinks = list(sinks)
@@ -120,9 +124,11 @@ class Monitor:
     def _overlay(self, frame: Frame) -> None:
         """The ROI overlay to the sinks that show one, when they want the next.
 
-        Only the chest ROIs and their grid stay sharp; the rest of the frame is blurred
-        (the faces found at the last detection may have moved since), each ROI labelled
-        with its person's rolling rate.
+        Unless ``blur`` is off (``--no-blur``), only what was measured stays sharp: the
+        chest ROI of a person the pose model found, with the faces found at the last
+        detection blurred all the same; of a fixed ``--roi``, which may hold a face and
+        on which no pose runs, only its grid blocks (as ``roi.png`` without a pose
+        model). Each ROI is labelled with its person's rolling rate.
         """
         sinks = [s for s in self._image_sinks if s.wants_image(self.t_s)]
         if not sinks:  # the common case, every frame: nothing more to do
@@ -130,11 +136,23 @@ class Monitor:
         subjects = [s for s in self.segment.engine.tracker.subjects() if s.roi is not None]
         if not subjects:
             return
+        from rrmon.extract import chest_grid
         from rrmon.overlay import draw_roi, roi_label
 
+        rgb, signal = frame.rgb(), self.profile.signal
         labels = [(roi_label(s.track_id, self._rates.get(s.track_id)), s.roi) for s in subjects]
-        rois = [s.roi for s in subjects]
-        img = draw_roi(frame.rgb(), rois[0], None, self.profile.signal, keep=rois, labels=labels)
+        people: list[Person] = []
+        keep: list[Box] = []
+        for s in subjects:
+            found = [s.record.person, *s.record.people]
+            people += [p for p in found if p is not None and all(p is not q for q in people)]
+            if s.record.person is not None:
+                keep.append(s.roi)
+            else:
+                keep += chest_grid(s.roi, rgb.shape[:2], signal).boxes()
+        img = draw_roi(
+            rgb, subjects[0].roi, None, signal, self.blur, people, keep=keep, labels=labels
+        )
         for sink in sinks:
             sink.image(self.t_s, img)
 

@@ -124,6 +124,9 @@ def monitor_command(
     mcap: Path = typer.Option(
         None, "--mcap", help="Record the Foxglove channels to this new MCAP file."
     ),
+    no_blur: bool = typer.Option(
+        False, "--no-blur", help="Do not blur the images (roi.png, the Foxglove /rrmon/roi)."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live table."),
@@ -228,6 +231,7 @@ def monitor_command(
                 choice.reason,
                 sinks,
                 switcher,
+                blur=not no_blur,
             )
             stream = paced(merged) if realtime and not merged.live else merged
             tel = stack.enter_context(telemetry_context(telemetry, telemetry_interval, timer))
@@ -253,7 +257,9 @@ def monitor_command(
         report["warnings"].append(jsonl_error)
     _summary(report)  # the result first: it is shown even if it cannot be written
     seg = monitor.segment
-    written = write_outputs(report, Run(seg.engine, seg.log), out, json_path, telemetry_csv=csv)
+    written = write_outputs(
+        report, Run(seg.engine, seg.log), out, json_path, blur=not no_blur, telemetry_csv=csv
+    )
     for p in written:
         console.print(f"wrote {p}", highlight=False)
     if jsonl_error:
