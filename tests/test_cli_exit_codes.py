@@ -161,3 +161,126 @@ def _children(pid: int) -> list[str]:
         return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
     except OSError:
         return []
+
+
+# --- SIGTERM and the process pool (issue 24, items 8 and 9) --------------------------
+
+EXIT_TERMINATED = 143  # 128 + SIGTERM: a run that SIGTERM ended says so
+
+
+def _wait_for(predicate, proc: subprocess.Popen, timeout: float = 180.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            out, err = proc.communicate()
+            pytest.fail(f"the command ended before it was signalled:\n{out}\n{err}")
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_sigterm_ends_a_monitor_session_as_ctrl_c_does(long_video, tmp_path) -> None:
+    """Item 8: SIGTERM gave exit 143, no summary and no report."""
+    import json
+
+    jsonl, report = tmp_path / "u.jsonl", tmp_path / "r.json"
+    proc = _start(
+        "monitor", str(long_video), "--roi", ROI, "--jsonl", str(jsonl), "--json", str(report),
+        "-q", "--realtime", cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: jsonl.exists() and jsonl.read_text().count("\n") >= 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err  # as after Ctrl-C: the session ended, its report written
+    assert "session ended (interrupted)" in out and "Traceback" not in err
+    assert json.loads(report.read_text())["live"]["ended_by"] == "interrupted"
+
+
+@pytest.fixture(scope="module")
+def other_video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A second long recording (its own content: the cache keys sessions by content)."""
+    return write_mp4(
+        tmp_path_factory.mktemp("other") / "other.mp4", breathing_frames(240.0, seed=1)
+    )
+
+
+def _descendants(pid: int) -> list:
+    import psutil
+
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _survivors(procs: list, timeout: float = 60.0) -> list[int]:
+    """The processes among ``procs`` still running after ``timeout`` seconds."""
+    import psutil
+
+    _gone, alive = psutil.wait_procs(procs, timeout=timeout)
+    for p in alive:  # do not leave them to the next test
+        p.kill()
+    return [p.pid for p in alive]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("how", "code"), [("SIGTERM", EXIT_TERMINATED), ("Ctrl-C", EXIT_INTERRUPTED)]
+)
+def test_a_signal_to_evaluate_stops_every_worker(how, code, long_video, other_video, tmp_path):
+    """Item 9: SIGTERM orphaned the forkserver and both workers; Ctrl-C printed the workers'
+    tracebacks (and once "internal error: release unlocked lock")."""
+    (tmp_path / "m.csv").write_text(
+        f"path,modality,platform\n{long_video},rgb,generic\n{other_video},rgb,generic\n"
+    )
+    proc = _start("evaluate", "m.csv", "--out", "study", "--workers", "2", cwd=tmp_path)
+
+    def both_working() -> bool:  # each worker has its session's video open
+        videos = (str(long_video), str(other_video))
+        opened = [_open_files(p.pid) for p in _descendants(proc.pid)]
+        return all(any(v in names for names in opened) for v in videos)
+
+    _wait_for(both_working, proc)
+    procs = _descendants(proc.pid)  # the forkserver, the workers, the resource tracker
+    if how == "SIGTERM":
+        proc.send_signal(signal.SIGTERM)
+    else:
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends it: to every process
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    line = _one_line(err, after_progress=True)
+    assert line.startswith("interrupted;") and "no tables written" in line, line
+    assert _survivors(procs) == []
+    assert (tmp_path / "study" / "cache").is_dir()  # the cache is kept for a resume
+
+
+@pytest.mark.slow
+def test_sigterm_in_simulate_leaves_no_temporaries(tmp_path) -> None:
+    """Low item: hidden 0-byte temporaries stayed after SIGTERM."""
+    out = tmp_path / "sim.mp4"
+    proc = _start(
+        "simulate", str(out), "--duration", "120", "--resolution", "320x180", "--fps", "10",
+        cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: any(n.startswith(str(tmp_path)) for n in _open_files(proc.pid)), proc)
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert _one_line(err).startswith("interrupted;")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_honours_the_umask(tmp_path, monkeypatch, capsys) -> None:
+    """Low item: the video and its truth were 0600 whatever the umask."""
+    old = os.umask(0o022)
+    try:
+        out = tmp_path / "s.mp4"
+        args = ("simulate", str(out), "--duration", "16", "--resolution", "160x90", "--fps", "8")
+        code, _o, err = run_main(monkeypatch, capsys, *args)
+    finally:
+        os.umask(old)
+    assert code == 0, err
+    assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {
+        "s.mp4": 0o644, "s.json": 0o644,
+    }  # fmt: skip

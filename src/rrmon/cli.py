@@ -18,6 +18,7 @@ import typer
 from rich.console import Console
 
 from rrmon.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, Interrupted, RrmonError
+from rrmon.workers import install_stop_handlers, restore_handlers, stop_exit_code
 
 app = typer.Typer(
     add_completion=False,
@@ -75,7 +76,7 @@ def _click_exceptions(name: str) -> tuple[type[BaseException], ...]:
 
 
 def _exit_interrupted() -> None:
-    """Exit 130 at once, after flushing what was printed.
+    """Exit 130 (143 after SIGTERM, 129 after SIGHUP) at once, after flushing the output.
 
     An interrupt can land while a native thread is still at work (ONNX Runtime loading
     the pose model on the warm-up thread, FFmpeg decoding ahead); the normal interpreter
@@ -85,18 +86,30 @@ def _exit_interrupted() -> None:
     — except a process pool's (``evaluate``): its workers must be shut down, and hold the
     output pipes until they are, so with child processes alive the normal exit runs.
     """
+    code = stop_exit_code()
     mp = sys.modules.get("multiprocessing")
     if mp is not None and mp.active_children():
-        sys.exit(EXIT_INTERRUPTED)
+        sys.exit(code)
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing to say
             stream.flush()
-    os._exit(EXIT_INTERRUPTED)
+    os._exit(code)
 
 
 def main() -> None:
-    """Entry point: run the app and turn user errors into one line and an exit code."""
+    """Entry point: run the app and turn user errors into one line and an exit code.
+
+    SIGTERM and SIGHUP end a command as Ctrl-C does (``rrmon.workers``).
+    """
     _register()
+    previous = install_stop_handlers()
+    try:
+        _main()
+    finally:
+        restore_handlers(previous)
+
+
+def _main() -> None:
     try:
         code = app(standalone_mode=False)
     except Interrupted as exc:  # a command said what its interrupted run kept

@@ -4,6 +4,12 @@ Each session is one task calling ``rrmon.analysis.analyze``, the engine behind
 ``rrmon analyze``. A task never raises: a session that fails becomes a result with its
 error message, so one bad recording never stops the others. Results reach the caller
 (``on_result``, in the calling process) as they finish, which is where they are cached.
+
+Ctrl-C, SIGTERM or SIGHUP during a local run: the workers ignore SIGINT and SIGHUP (a
+terminal sends Ctrl-C to every process of the job; the parent decides), the parent
+stops waiting, terminates the workers, waits until they are gone and only then raises
+``KeyboardInterrupt`` — no worker traceback, no orphaned process, and every session
+finished so far already cached.
 """
 
 from __future__ import annotations
@@ -32,8 +38,10 @@ from rich.progress import (
 
 from rrmon.analysis import Request, analyze
 from rrmon.errors import RrmonError, UsageError
+from rrmon.workers import held_signals
 
 Result = dict[str, Any]
+POLL_S = 0.2  # how often a local run looks for a stop signal while sessions run
 
 
 @dataclass(frozen=True)
@@ -65,9 +73,15 @@ def run_session(req: Request) -> Result:
 
 
 def _init_worker(threads: int) -> None:
-    """Share the machine's cores between workers instead of each taking all of them."""
+    """Share the machine's cores between workers; leave Ctrl-C to the parent."""
+    import signal
+
     import cv2
     import torch
+
+    for name in ("SIGINT", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
@@ -84,18 +98,36 @@ def mp_context() -> multiprocessing.context.BaseContext:
 
 def _local(jobs: Sequence[Job], workers: int) -> Iterator[tuple[Job, Result]]:
     threads = max(1, (os.cpu_count() or 1) // workers)
-    pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=mp_context(), initializer=_init_worker, initargs=(threads,)
-    )
-    pending: dict[Future, Job] = {pool.submit(run_session, j.request): j for j in jobs}
-    try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                job = pending.pop(fut)
-                yield job, _outcome(fut.result)
-    finally:
-        pool.shutdown(wait=not pending, cancel_futures=True)
+    with held_signals() as stop:  # a stop signal ends the wait below, not the pool's locks
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=mp_context(),
+            initializer=_init_worker,
+            initargs=(threads,),
+        )
+        pending: dict[Future, Job] = {pool.submit(run_session, j.request): j for j in jobs}
+        try:
+            while pending and not stop:
+                done, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    job = pending.pop(fut)
+                    yield job, _outcome(fut.result)
+        finally:
+            if pending:  # interrupted, or the caller gave up: the running sessions go
+                _terminate(pool)
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop the pool's worker processes now (SIGTERM), and wait until they have gone."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=10)
 
 
 def _dask(jobs: Sequence[Job], address: str) -> Iterator[tuple[Job, Result]]:

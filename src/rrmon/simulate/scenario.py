@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import tempfile
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -44,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from rrmon.atomic import file_mode
 from rrmon.config import Modality
 from rrmon.errors import UsageError
 from rrmon.simulate import breathing as breathing_mod
@@ -58,6 +57,7 @@ from rrmon.simulate.physiology import BodyMotion, body_motion
 from rrmon.simulate.render import Renderer
 from rrmon.simulate.scene import POSES, Placement, place
 from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
+from rrmon.workers import held_signals
 
 DISTANCE_RANGE_M = (2.0, 8.0)
 SIMULATOR_VERSION = 3  # 2: volumetric lying bodies, physiology, photon noise, people; 3: output
@@ -449,22 +449,6 @@ def _render(
 
 
 @contextmanager
-def _held_interrupt() -> Iterator[None]:
-    """Hold off Ctrl-C (in the main thread) until the block is done, then deliver it."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[object] = []
-    previous = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if caught:
-            raise KeyboardInterrupt
-
-
-@contextmanager
 def _output_pair(video: Path) -> Iterator[tuple[Path, Path]]:
     """Temporary paths for ``video`` and its sidecar; both renamed into place on success.
 
@@ -478,10 +462,13 @@ def _output_pair(video: Path) -> Iterator[tuple[Path, Path]]:
     try:
         for suffix in (".mp4", ".json"):
             fd, tmp = tempfile.mkstemp(prefix=f".{video.stem}.", suffix=suffix, dir=video.parent)
-            os.close(fd)
+            try:
+                os.fchmod(fd, file_mode())  # the umask's mode, not mkstemp's 0600
+            finally:
+                os.close(fd)
             temps.append(Path(tmp))
         yield temps[0], temps[1]
-        with _held_interrupt():
+        with held_signals():
             side.unlink(missing_ok=True)
             os.replace(temps[0], video)
             os.replace(temps[1], side)
