@@ -189,7 +189,7 @@ def test_unwritable_locations_exit_2_before_any_work(v: Path, tmp_path: Path, mo
         (("--out", str(a_file / "o")), "is a file"),
         (("--out", "/proc/rrmon-out"), "not writable"),  # read-only even for root
         (("--json", "/proc/rrmon/r.json"), "not writable"),
-        (("--json", "/dev/null"), "character device"),  # would be replaced by a rename
+        (("--telemetry", "/dev/null"), "character device"),  # would be replaced by a rename
         (("--telemetry", str(tmp_path / "folder")), "is a folder"),
     ]
     _no_work(monkeypatch)

@@ -8,8 +8,9 @@ the sessions and belt files it lists, ``--config``, ``--person`` …) to
 * a ``UsageError`` (exit 2, one line) when an output names an input — the same path
   after resolving links, or the same file by device and inode (a hard link) — when two
   outputs name one file, or when an output cannot be written: a folder where a file is
-  meant or a file where a folder is, a device or pipe as an atomically written file, a
-  folder that is read-only or cannot be created;
+  meant or a file where a folder is, a device or pipe as a file that cannot be streamed
+  into, a folder that is read-only or cannot be created, a name too long for its file
+  system;
 * a notice for each previous output that the run will replace ("replacing the previous
   run's report.json, windows.csv in o"), which the command prints before starting.
 
@@ -27,6 +28,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rrmon.atomic import destination
 from rrmon.errors import UsageError
 
 
@@ -34,8 +36,10 @@ from rrmon.errors import UsageError
 class Outputs:
     """Everything one run writes.
 
-    ``files`` maps an option (``--json``) to the file it names; ``streamed`` files are
-    written as the run goes (``--jsonl``) and may be a pipe or a terminal device.
+    ``files`` maps an option (``--json``) to the file it names; ``streamed`` files may
+    be a named pipe, a character device (a terminal, ``/dev/null``) or ``/dev/stdout``:
+    ``--jsonl``, written as the run goes, and the files ``rrmon.atomic`` writes, which
+    it streams into such a file (``--json``).
     ``folders`` maps an option (``--out``) to the folder and the file names written
     there; ``keep`` names entries of such a folder that may already exist as folders
     (the evaluation cache).
@@ -99,6 +103,7 @@ def _probe(folder: Path) -> str | None:
 
 def check_folder(label: str, folder: Path) -> None:
     """Raise unless ``folder`` is, or can be created as, a writable folder."""
+    check_name(label, folder)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{label} {folder}: is a file, not a folder")
     existing = folder
@@ -118,13 +123,37 @@ def check_folder(label: str, folder: Path) -> None:
 def _check_file(label: str, path: Path, streamed: bool) -> None:
     if path.is_dir():
         raise UsageError(f"{label} {path}: is a folder; give a file name (e.g. {path / 'x'})")
-    if path.exists() and not path.is_file():
-        if not streamed:
-            raise UsageError(
-                f"{label} {path}: {file_kind(path.stat().st_mode)}, not a regular file"
+    dest = destination(path)
+    if dest.stream or (path.exists() and not path.is_file()):
+        if not (streamed and dest.stream):
+            what = (
+                f"is the open file descriptor {dest.fd}"
+                if dest.fd is not None
+                else file_kind(path.stat().st_mode)
             )
-        return  # a pipe or a terminal for --jsonl: written as a stream
-    check_folder(label, path.parent if str(path.parent) else Path("."))
+            raise UsageError(f"{label} {path}: {what}, not a regular file")
+        return  # a pipe, a terminal or /dev/stdout: written as a stream
+    check_name(label, dest.path)
+    check_folder(label, dest.path.parent)
+
+
+def check_name(label: str, path: Path) -> None:
+    """Raise when a name in ``path`` is longer than its file system allows (255 bytes)."""
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    try:
+        longest = os.pathconf(existing if existing.is_dir() else existing.parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        longest = 255
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > longest:
+            shown = part[:40] + "…"
+            raise UsageError(
+                f"{label} {shown}: the name is {size} bytes long, the file system allows "
+                f"{longest}; give a shorter one"
+            )
 
 
 def file_kind(mode: int) -> str:
@@ -154,7 +183,7 @@ def check_destinations(inputs: Iterable[Path | str | None], outputs: Outputs) ->
             continue
         _check_file(label, path, label in outputs.streamed)
         targets.append((f"{label} {path}", path))
-        if path.is_file():
+        if path.is_file() and not destination(path).stream:
             notices.append(f"replacing {path} ({label})")
     for label, (folder, names) in outputs.folders.items():
         if folder is None:

@@ -155,6 +155,7 @@ def analyze_command(
     )
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry},
+        streamed=frozenset({"--json"}),
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))

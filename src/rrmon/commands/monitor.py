@@ -181,7 +181,7 @@ def monitor_command(
     endpoint = parse_endpoint(foxglove) if foxglove is not None else None
     outputs = Outputs(
         files={"--jsonl": jsonl, "--json": json_path, "--telemetry": telemetry, "--mcap": mcap},
-        streamed=frozenset({"--jsonl", "--mcap"}),
+        streamed=frozenset({"--jsonl", "--json", "--mcap"}),
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))

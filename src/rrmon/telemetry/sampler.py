@@ -22,6 +22,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from rrmon.atomic import destination
 from rrmon.errors import UsageError
 from rrmon.telemetry.record import COLUMNS, QUANTITIES, Sample, format_row
 from rrmon.telemetry.sources import Source, open_sources
@@ -73,13 +74,14 @@ class TelemetrySampler:
         self._samples: list[Sample] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="rrmon-telemetry", daemon=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.partial")
+        self._target = destination(self.path).path  # a link's target, not the link
+        self._tmp = self._target.with_name(f".{self._target.name[:100]}.partial")
         self._t0 = 0.0
         self._wall_s: float | None = None
 
     def __enter__(self) -> TelemetrySampler:
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._target.parent.mkdir(parents=True, exist_ok=True)
             self._file = self._tmp.open("w", newline="")
         except OSError as exc:
             raise UsageError(f"cannot write telemetry file {self.path}: {exc.strerror}") from None
@@ -111,7 +113,7 @@ class TelemetrySampler:
         for source in self._sources:
             source.close()
         self._file.close()
-        os.replace(self._tmp, self.path)
+        os.replace(self._tmp, self._target)
 
     def _run(self) -> None:
         ticks = 1

@@ -1,0 +1,131 @@
+"""Outputs through links, pipes and devices (issue 24, item 6), and other hostile outputs.
+
+As root, ``analyze … --json /dev/stdout > file`` replaced the system's ``/dev/stdout``
+symbolic link with a regular file, and ``--json link.json`` replaced any link. A link
+is now written at its target; a named pipe, a device or an open descriptor is streamed
+into. No test here touches the real ``/dev/stdout``: a link in a temporary folder to
+``/proc/self/fd/1`` is resolved exactly as it is.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+from test_faults_input import run_main
+from test_live_data import ROI, breathing_frames, write_mp4
+
+from rrmon.atomic import write_json
+from rrmon.errors import EXIT_OK, EXIT_USAGE
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_mp4(tmp_path_factory.mktemp("links") / "v.mp4", breathing_frames(20.0))
+
+
+def _analyze(monkeypatch, capsys, video: Path, *args: str) -> tuple[int, str, str]:
+    return run_main(monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "-q", *args)
+
+
+def test_json_through_a_symbolic_link_updates_its_target(video, tmp_path, monkeypatch, capsys):
+    (tmp_path / "elsewhere").mkdir()
+    target = tmp_path / "elsewhere" / "target.json"
+    target.write_text("{}")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    dangling = tmp_path / "new.json"
+    dangling.symlink_to(tmp_path / "elsewhere" / "created.json")
+    for name in (link, dangling):
+        code, _out, err = _analyze(monkeypatch, capsys, video, "--json", str(name))
+        assert code == EXIT_OK, err
+        assert name.is_symlink()
+    assert os.readlink(link) == str(target)
+    assert json.loads(target.read_text())["status"] == "ok"  # the target is the report
+    assert json.loads((tmp_path / "elsewhere" / "created.json").read_text())["status"] == "ok"
+    assert sorted(p.name for p in (tmp_path / "elsewhere").iterdir()) == [
+        "created.json", "target.json",
+    ]  # fmt: skip
+
+
+def test_a_link_in_out_is_written_at_its_target(video, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    kept = tmp_path / "kept-report.json"
+    kept.write_text("{}")
+    (out / "report.json").symlink_to(kept)
+    code, _out, err = _analyze(monkeypatch, capsys, video, "--out", str(out))
+    assert code == EXIT_OK, err
+    assert (out / "report.json").is_symlink()
+    assert json.loads(kept.read_text())["status"] == "ok"
+
+
+def test_json_into_a_named_pipe_is_streamed(video, tmp_path, monkeypatch, capsys):
+    fifo = tmp_path / "report.fifo"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    code, _out, err = _analyze(monkeypatch, capsys, video, "--json", str(fifo))
+    reader.join(timeout=60)
+    assert code == EXIT_OK, err
+    assert not reader.is_alive() and json.loads(got[0])["status"] == "ok"
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)  # still the pipe
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.fifo"]
+
+
+def test_json_into_a_character_device(video, tmp_path, monkeypatch, capsys):
+    code, _out, err = _analyze(monkeypatch, capsys, video, "--json", "/dev/null")
+    assert code == EXIT_OK, err
+    assert stat.S_ISCHR(os.lstat("/dev/null").st_mode)
+
+
+def test_json_to_standard_output_redirected_to_a_file(video, tmp_path):
+    """``--json /dev/stdout > file``, with a link of our own to ``/proc/self/fd/1``."""
+    from rrmon.atomic import destination
+
+    stdout_link = tmp_path / "stdout"
+    stdout_link.symlink_to("/proc/self/fd/1")
+    assert destination(stdout_link).fd == 1 and destination("/dev/stdout").fd == 1
+    captured = tmp_path / "captured.txt"
+    args = ["analyze", str(video), "--roi", ROI, "-q", "--json", str(stdout_link)]
+    with captured.open("w") as fh:
+        result = subprocess.run(
+            [sys.executable, "-m", "rrmon", *args],
+            stdout=fh, stderr=subprocess.PIPE, text=True, timeout=300,
+        )  # fmt: skip
+    assert result.returncode == EXIT_OK, result.stderr
+    assert os.readlink(stdout_link) == "/proc/self/fd/1"  # the link is still the link
+    text = captured.read_text()
+    assert text.startswith("RR: ")  # the summary, then the report, then "wrote …"
+    start, end = text.index("\n{") + 1, text.index("\n}\n") + 2
+    assert json.loads(text[start:end])["status"] == "ok"
+    assert text[end:].strip() == f"wrote {stdout_link}"
+
+
+def test_output_onto_the_input_through_a_link_is_refused(video, tmp_path, monkeypatch, capsys):
+    link = tmp_path / "in.json"
+    link.symlink_to(video)
+    before = video.read_bytes()
+    code, _out, err = _analyze(monkeypatch, capsys, video, "--json", str(link))
+    assert code == EXIT_USAGE and "would overwrite the input" in err
+    assert video.read_bytes() == before
+
+
+def test_a_device_a_file_cannot_be_streamed_into_is_refused(video, monkeypatch, capsys):
+    code, _out, err = _analyze(monkeypatch, capsys, video, "--telemetry", "/dev/null")
+    assert code == EXIT_USAGE and "character device" in err
+
+
+def test_atomic_writes_follow_links(tmp_path):
+    target = tmp_path / "t.json"
+    link = tmp_path / "l.json"
+    link.symlink_to(target.name)
+    write_json(link, {"a": 1})
+    assert link.is_symlink() and json.loads(target.read_text()) == {"a": 1}
