@@ -284,3 +284,16 @@ def test_simulate_honours_the_umask(tmp_path, monkeypatch, capsys) -> None:
     assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {
         "s.mp4": 0o644, "s.json": 0o644,
     }  # fmt: skip
+
+
+# --- a closed standard output (issue 24, item 12) ------------------------------------
+
+
+def test_a_closed_stdout_does_not_lose_the_report(video, tmp_path) -> None:
+    """``analyze … --json r.json -q | head -1``: exit 1, no message, r.json not written."""
+    proc = _start("analyze", str(video), "--roi", ROI, "--json", "r.json", "-q", cwd=tmp_path)
+    proc.stdout.close()  # the reader has gone before the first line
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 0, err
+    assert err == ""
+    assert (tmp_path / "r.json").is_file()

@@ -13,6 +13,7 @@ import logging
 import os
 import sys
 from functools import cache
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -96,17 +97,59 @@ def _exit_interrupted() -> None:
     os._exit(code)
 
 
+class QuietWhenClosed:
+    """A standard stream that a closed reader does not break (``rrmon … | head -1``).
+
+    The first write that meets a closed pipe points the descriptor at ``/dev/null``
+    instead of raising: the command goes on, writes its files and exits with its own
+    code; what it would have printed is lost, as the reader wanted. Everything else is
+    the wrapped stream's.
+    """
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return int(self._stream.write(text))
+        except BrokenPipeError:
+            self._to_null()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._to_null()
+
+    def _to_null(self) -> None:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._stream.fileno())
+        finally:
+            os.close(null)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main() -> None:
     """Entry point: run the app and turn user errors into one line and an exit code.
 
-    SIGTERM and SIGHUP end a command as Ctrl-C does (``rrmon.workers``).
+    SIGTERM and SIGHUP end a command as Ctrl-C does (``rrmon.workers``); a closed
+    standard output or error is no error (``QuietWhenClosed``).
     """
     _register()
     previous = install_stop_handlers()
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (
+        s if s is None or isinstance(s, QuietWhenClosed) else QuietWhenClosed(s) for s in streams
+    )
     try:
         _main()
     finally:
         restore_handlers(previous)
+        sys.stdout, sys.stderr = streams
 
 
 def _main() -> None:
