@@ -129,3 +129,48 @@ def test_atomic_writes_follow_links(tmp_path):
     link.symlink_to(target.name)
     write_json(link, {"a": 1})
     assert link.is_symlink() and json.loads(target.read_text()) == {"a": 1}
+
+
+# --- two sessions, one --jsonl (issue 24, item 10) -----------------------------------
+
+
+def test_a_second_session_on_the_same_jsonl_is_refused(tmp_path):
+    from rrmon.errors import UsageError
+    from rrmon.sinks.jsonl import JsonlSink
+
+    path = tmp_path / "u.jsonl"
+    first = JsonlSink(path)
+    first.emit({"kind": "window", "n": 1})
+    with pytest.raises(UsageError, match="another rrmon monitor is writing"):
+        JsonlSink(path)
+    first.emit({"kind": "window", "n": 2})
+    first.close()
+    assert [json.loads(line)["n"] for line in path.read_text().splitlines()] == [1, 2]
+    again = JsonlSink(path)  # once the first session has ended, the file is free again
+    again.close()
+    assert path.read_text() == ""
+
+
+@pytest.mark.slow
+def test_a_second_monitor_does_not_truncate_the_first_ones_file(tmp_path, monkeypatch, capsys):
+    import time
+
+    long = write_mp4(tmp_path / "long.mp4", breathing_frames(60.0))
+    jsonl = tmp_path / "u.jsonl"
+    cmd = [sys.executable, "-m", "rrmon", "monitor", str(long), "--roi", ROI, "--realtime"]
+    first = subprocess.Popen(
+        [*cmd, "--jsonl", str(jsonl), "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (jsonl.exists() and jsonl.read_text().count("\n") >= 1):
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        code, _out, err = run_main(
+            monkeypatch, capsys, "monitor", str(long), "--roi", ROI, "--jsonl", str(jsonl), "-q"
+        )
+        assert code == EXIT_USAGE and "another rrmon monitor is writing" in err, err
+        assert jsonl.read_text().count("\n") >= 1  # the first session's records are there
+    finally:
+        first.terminate()
+        first.communicate(timeout=60)

@@ -193,14 +193,15 @@ def monitor_command(
     fox = None
     try:
         with ExitStack() as stack:
+            sinks: list[Sink] = []
+            if jsonl is not None:  # first: a file another session writes is refused here
+                jsonl_sink = JsonlSink(jsonl)
+                stack.callback(jsonl_sink.close)  # closing twice (below) is harmless
+                sinks.append(jsonl_sink)
             sources = open_inputs(req.inputs, req.source_options, stack, ros2_options)
             choice = choose_modality(sources, modality, profile)
             merged = MultiSource(sources)
             stack.callback(merged.close)
-            sinks: list[Sink] = []
-            if jsonl is not None:
-                jsonl_sink = JsonlSink(jsonl)
-                sinks.append(jsonl_sink)
             title = f"rrmon monitor — {merged.name}"
             if publish:
                 from rrmon.sinks.ros2 import open_publisher

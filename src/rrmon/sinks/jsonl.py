@@ -1,5 +1,10 @@
 """``--jsonl FILE``: every monitor record as one JSON object per line, flushed.
 
+A session holds an exclusive lock (``flock``) on its file while it runs: a second
+``rrmon monitor --jsonl`` on the same file is refused (exit 2) before it starts, instead
+of truncating the first one's records. The file is emptied only once the lock is held;
+a pipe or a terminal is written without a lock.
+
 A write that fails (full disk, the file's folder removed) does not end the session: the
 sink stops writing, remembers why in ``error``, and the monitor reports it at the end
 (exit 5) after printing and writing the session's result.
@@ -9,9 +14,12 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import stat
 from pathlib import Path
 from typing import TextIO
 
+from rrmon.errors import UsageError
 from rrmon.sinks import Record
 
 log = logging.getLogger(__name__)
@@ -23,7 +31,7 @@ class JsonlSink:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: TextIO | None = self.path.open("w", encoding="utf-8")
+        self._fh: TextIO | None = _open_locked(self.path)
         self.records = 0
         self.error: str | None = None
 
@@ -51,3 +59,24 @@ class JsonlSink:
             fh.close()
         except OSError as exc:  # the last flush can fail too
             self.error = self.error or f"--jsonl {self.path}: {exc.strerror or exc}"
+
+
+def _open_locked(path: Path) -> TextIO:
+    """``path`` opened for writing, emptied once this process holds its lock."""
+    fh = path.open("a", encoding="utf-8")  # "w" would empty it before the lock is asked
+    if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+        return fh  # a pipe or a terminal: nothing to lock or empty
+    try:
+        import fcntl
+
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise UsageError(
+            f"--jsonl {path}: another rrmon monitor is writing this file; give another "
+            "name or end that session first"
+        ) from None
+    except (ImportError, OSError):  # no fcntl, or a file system without locks
+        pass
+    fh.truncate(0)
+    return fh
