@@ -137,3 +137,54 @@ def test_real_command_line_config_error_is_exit_2(video, tmp_path) -> None:
     )
     assert proc.returncode == EXIT_USAGE
     assert_one_line_error(proc.stderr, bad, "pose.redetect: unknown setting", "redetect_s")
+
+
+# --- hostile YAML: aliases, nesting, size, booleans (issue 24, item 15 and low) -------
+
+
+def _bomb(levels: int, width: int = 9) -> str:
+    """A "billion laughs" document: ``width ** levels`` values from a few lines."""
+    lines = [f"l0: &l0 [{', '.join(['x'] * width)}]"]
+    for i in range(1, levels):
+        lines.append(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * width)}]")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (_bomb(7), "expands to more than"),  # 4.8 million values from 7 lines
+        ("a: &a [1, *a]\n", "refers to the value that contains it"),
+        ("x: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than"),  # was a RecursionError
+        ("x: " + "{a: " * 80 + "1" + "}" * 80 + "\n", "nested more than"),
+        ("pose: {redetect_s: true}\n", "redetect_s must be a number, not true"),  # was 1 s
+        ("signal: {grid_size: false}\n", "grid_size must be a number, not false"),
+        ("rate: {horizon_s: yes}\n", "horizon_s must be a number, not true"),
+    ],
+)
+def test_hostile_yaml_is_a_config_error(tmp_path: Path, text: str, expected: str) -> None:
+    with pytest.raises(ConfigError, match=expected):
+        _load(tmp_path, text)
+
+
+def test_a_10_mb_config_is_refused_by_its_size(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="is not a configuration file"):
+        _load(tmp_path, 'description: "' + "x" * 10_000_000 + '"\n')
+
+
+def test_a_manifest_with_an_alias_bomb_is_refused(tmp_path: Path) -> None:
+    """Item 15: an alias bomb in an extra column made ``evaluate`` hang at 3.2 GB."""
+    from rrmon.errors import InputError
+    from rrmon.evaluate.manifest import load_manifest
+
+    manifest = tmp_path / "m.yaml"
+    bomb = _bomb(7).replace("\n", "\n  ")
+    manifest.write_text(f"defs:\n  {bomb}\nsessions:\n  - path: v.mp4\n    note: *l6\n")
+    with pytest.raises(InputError, match="expands to more than"):
+        load_manifest(manifest)
+
+
+def test_yaml_aliases_of_reasonable_size_still_work(tmp_path: Path) -> None:
+    base = "rgb: &t {sqi_min: 0.3, flatness_max: 0.6, prominence_min: 3.0}\n"
+    profile = _load(tmp_path, f"thresholds:\n  {base}  nir: *t\n")
+    assert profile.thresholds["nir"].sqi_min == 0.3

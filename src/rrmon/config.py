@@ -13,13 +13,14 @@ from __future__ import annotations
 from enum import StrEnum
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin
+from types import UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic.fields import FieldInfo
 
-from rrmon.errors import ConfigError
+from rrmon.errors import ConfigError, RrmonError
 
 
 class Modality(StrEnum):
@@ -36,8 +37,26 @@ AUTO = "auto"  # --modality auto: choose by the brightness rule (paper §III-A)
 MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
 
 
+def _numeric(annotation: Any) -> bool:
+    """Whether a field holds a number (``float``, ``int`` or either or None)."""
+    kinds = get_args(annotation) if get_origin(annotation) in (Union, UnionType) else (annotation,)
+    return any(k in (int, float) for k in kinds)
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_booleans_as_numbers(cls, data: Any) -> Any:
+        """``redetect_s: true`` is not 1 s: YAML's true/false is no number (pydantic's
+        lax mode would read it as 1 or 0)."""
+        if isinstance(data, dict):
+            for name, info in cls.model_fields.items():
+                value = data.get(name)
+                if isinstance(value, bool) and _numeric(info.annotation):
+                    raise ValueError(f"{name} must be a number, not {str(value).lower()}")
+        return data
 
 
 class Thresholds(_Strict):
@@ -344,11 +363,78 @@ def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any
     return out
 
 
-def _read_yaml(text: str, origin: str) -> dict[str, Any]:
+YAML_MAX_NODES = 2_000_000  # values and keys, every alias counted each time it is used
+YAML_MAX_DEPTH = 64  # levels of nesting; a profile has 4, a manifest 3
+CONFIG_MAX_BYTES = 1 << 20  # a configuration file is settings: 1 MiB is far beyond any
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return list(node.value) if isinstance(node, yaml.SequenceNode) else []
+
+
+def _expanded(root: yaml.Node, origin: str, error: type[RrmonError]) -> None:
+    """Raise ``error`` when the document, its aliases expanded, is too big or too deep.
+
+    An alias is a reference, so a few lines can stand for 10⁹ values (a "billion laughs"
+    document): whatever walks or prints the result then hangs and fills the memory. The
+    expanded size is counted on the node graph, each node once (linear in the text).
+    """
+    size: dict[int, tuple[int, int]] = {}  # id(node) -> (expanded nodes, depth)
+    on_path: set[int] = set()  # started, not finished: the nodes above the current one
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, finish = stack.pop()
+        kids = _children(node)
+        if not finish:
+            if id(node) in size:
+                continue
+            if id(node) in on_path:
+                raise error(f"{origin}: an alias refers to the value that contains it")
+            on_path.add(id(node))
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in size)
+            continue
+        n = 1 + sum(size[id(k)][0] for k in kids)
+        depth = 1 + max((size[id(k)][1] for k in kids), default=0)
+        on_path.discard(id(node))
+        size[id(node)] = (n, depth)
+        if n > YAML_MAX_NODES:
+            raise error(
+                f"{origin}: expands to more than {YAML_MAX_NODES:,} values (its aliases "
+                "repeat them); refused"
+            )
+        if depth > YAML_MAX_DEPTH:
+            raise error(f"{origin}: nested more than {YAML_MAX_DEPTH} levels deep; refused")
+
+
+def read_yaml(
+    text: str, origin: str, error: type[RrmonError] = ConfigError
+) -> tuple[Any, yaml.Node | None]:
+    """Parse a YAML document safely and bounded: (its data, its node graph for lines).
+
+    ``yaml.safe_load`` plus limits on what aliases and nesting may make of a small text
+    (``_expanded``); every YAML file rrmon reads (``--config``, a manifest) goes here.
+    A document it refuses, or invalid YAML, raises ``error`` naming ``origin``.
+    """
+    loader = yaml.SafeLoader(text)
     try:
-        data = yaml.safe_load(text) or {}
+        node = loader.get_single_node()
+        if node is None:
+            return None, None
+        _expanded(node, origin, error)
+        return loader.construct_document(node), node
+    except RecursionError:
+        raise error(f"{origin}: nested more than {YAML_MAX_DEPTH} levels deep; refused") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{origin}: not valid YAML ({exc})") from None
+        raise error(f"{origin}: not valid YAML ({exc})") from None
+    finally:
+        loader.dispose()
+
+
+def _read_yaml(text: str, origin: str) -> dict[str, Any]:
+    data = read_yaml(text, origin)[0] or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{origin}: expected a mapping of settings at the top level")
     return data
@@ -377,7 +463,7 @@ def _describe(exc: ValidationError, origin: str) -> str:
     lines = []
     for err in exc.errors():
         field = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        msg = err["msg"]
+        msg = err["msg"].removeprefix("Value error, ")
         parent, info = _locate(err["loc"])
         if err["type"] == "extra_forbidden":
             msg = "unknown setting"
@@ -414,6 +500,11 @@ def load_profile(
         path = Path(config_file)
         if not path.is_file():
             raise ConfigError(f"{path}: configuration file not found")
+        if path.stat().st_size > CONFIG_MAX_BYTES:
+            raise ConfigError(
+                f"{path}: {path.stat().st_size:,} bytes is not a configuration file "
+                f"(at most {CONFIG_MAX_BYTES:,}); give the YAML file of settings"
+            )
         data = _deep_merge(data, _read_yaml(path.read_text(), str(path)))
         origin = str(path)
     if overrides:

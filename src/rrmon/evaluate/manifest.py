@@ -26,10 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from rrmon.config import PLATFORMS, Modality
+from rrmon.config import PLATFORMS, Modality, read_yaml
 from rrmon.errors import InputError
 
 PLATFORM_LETTERS = {"a": "spot", "b": "vision60", "c": "husky"}
@@ -181,11 +180,7 @@ def _csv_rows(text: str) -> Iterable[tuple[int, dict[str, Any]]]:
 
 
 def _yaml_rows(text: str, origin: str) -> Iterable[tuple[int, dict[str, Any]]]:
-    try:
-        node = yaml.compose(text)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputError(f"{origin}: not valid YAML ({exc})") from None
+    data, node = read_yaml(text, origin, InputError)  # bounded: no alias bomb
     if isinstance(data, dict) and "sessions" in data:
         node = next(v for k, v in node.value if k.value == "sessions")
         data = data["sessions"]
