@@ -297,3 +297,86 @@ def test_a_closed_stdout_does_not_lose_the_report(video, tmp_path) -> None:
     assert proc.wait(timeout=300) == 0, err
     assert err == ""
     assert (tmp_path / "r.json").is_file()
+
+
+# --- low items of issue 24: a clear message and exit 2/3, never "internal error" ------
+
+LONG = "a" * 300
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "words"),
+    [
+        (("analyze", "{video}", "--device", "tpu", "-q"), 2, "--device tpu"),
+        (("monitor", "{video}", "--roi", ROI, "--ros-namespace", "bad ns"), 2, "not a ROS 2 name"),
+        (("analyze", "{video}", "--pose-model", "{video}", "-q"), 2, "pose model"),
+        (("analyze", "{video}", "--pose-model", "{tmp}", "-q"), 2, "pose model"),
+        (("telemetry", "plot", "{video}"), 3, "not an rrmon telemetry CSV"),
+        (("telemetry", "compare", "{video}", "--out", "{tmp}/x.txt"), 2, "a figure is written"),
+        (("demo", "--out", "{video}"), 2, "is a file, not a folder"),
+        (("analyze", "{video}", "--roi", ROI, "--out", "{tmp}/" + LONG), 2, "the name is 300"),
+        (("simulate", "{tmp}/" + LONG + ".mp4"), 2, "the name is 304"),
+        (("analyze", "{video}", "--people", "all", "--roi", ROI), 2, "--people all"),
+    ],
+)
+def test_low_items_are_usage_or_input_errors(
+    args, code, words, video, tmp_path, monkeypatch, capsys
+):
+    names = {"video": video, "tmp": tmp_path}
+    got, out, err = run_main(monkeypatch, capsys, *(a.format(**names) for a in args))
+    assert got == code, err
+    assert "internal error" not in err and "Traceback" not in err
+    assert words in err, err
+    assert "RR:" not in out  # refused before any analysis
+
+
+def test_a_too_long_json_name_fails_before_the_analysis(video, tmp_path, monkeypatch, capsys):
+    """A 256-character name: exit 2 at once (was exit 5 after the analysis, for 250)."""
+    code, out, err = run_main(
+        monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "--json",
+        str(tmp_path / ("b" * 251 + ".json")), "-q",
+    )  # fmt: skip
+    assert code == EXIT_USAGE and "the name is 256 bytes long" in err and "RR:" not in out
+    fits = tmp_path / ("b" * 250 + ".json")  # 255 bytes: the longest a name may be
+    code, _out, err = run_main(
+        monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "--json", str(fits), "-q"
+    )
+    assert code == 0, err
+    assert fits.is_file() and [p.name for p in tmp_path.iterdir()] == [fits.name]
+
+
+@pytest.mark.parametrize(
+    ("args", "shown"),
+    [
+        (("analyze", "localhost:abc", "-q"), "localhost:abc"),
+        (("analyze", "camera:abc", "-q"), "camera:abc"),
+        (("analyze", "x:smile:.mp4", "-q"), "x:smile:.mp4"),
+        (("analyze", "[bold]x[/].mp4", "-q"), "[bold]x[/].mp4"),
+        (("analyze", "{video}", "--device", "cuda:abc", "-q"), "cuda:abc"),
+    ],
+)
+def test_messages_show_the_users_text_as_given(args, shown, video, monkeypatch, capsys):
+    """Rich read ``:abc:`` as an emoji code (``localhost🔤``) and ``[bold]`` as markup."""
+    _code, _out, err = run_main(monkeypatch, capsys, *(a.format(video=video) for a in args))
+    assert shown in err, err
+
+
+def test_an_existing_mcap_is_one_error_without_a_warning(video, tmp_path, monkeypatch, capsys):
+    existing = tmp_path / "x.mcap"
+    existing.write_bytes(b"mine")
+    code, _out, err = run_main(
+        monkeypatch, capsys, "monitor", str(video), "--roi", ROI, "--mcap", str(existing), "-q"
+    )
+    assert code == EXIT_USAGE and "never overwrites" in err
+    assert "warning" not in err and existing.read_bytes() == b"mine"
+
+
+def test_simulate_grid_does_not_replace_a_users_manifest(tmp_path, monkeypatch, capsys) -> None:
+    grid = tmp_path / "g"
+    grid.mkdir()
+    (grid / "manifest.csv").write_text("path,modality\nmine.mp4,rgb\n")
+    args = ("evaluate", "--simulate-grid", str(grid), "--grid-scale", "0.01", "--duration", "16")
+    code, _out, err = run_main(monkeypatch, capsys, *args, "--resolution", "160x90")
+    assert code == EXIT_USAGE and "--force" in err, err
+    assert (grid / "manifest.csv").read_text() == "path,modality\nmine.mp4,rgb\n"
+    assert sorted(p.name for p in grid.iterdir()) == ["manifest.csv"]

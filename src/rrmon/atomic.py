@@ -207,14 +207,19 @@ def write_json(path: str | Path, data: Any) -> Path:
     return atomic_write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
-def write_csv(path: str | Path, rows: Iterable[dict[str, Any]], fields: Sequence[str]) -> Path:
-    """Atomically write ``rows`` as CSV with the given columns (missing values empty)."""
+def csv_text(rows: Iterable[dict[str, Any]], fields: Sequence[str]) -> str:
+    """``rows`` as CSV text with the given columns (missing values empty)."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(fields), extrasaction="ignore")
     writer.writeheader()
     for row in rows:
         writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in fields})
-    return atomic_write_text(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_csv(path: str | Path, rows: Iterable[dict[str, Any]], fields: Sequence[str]) -> Path:
+    """Atomically write ``rows`` as CSV with the given columns (missing values empty)."""
+    return atomic_write_text(path, csv_text(rows, fields))
 
 
 class FileSet:

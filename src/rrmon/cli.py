@@ -2,7 +2,8 @@
 
 Each command is a thin front end over the same engine (``rrmon.engine``). Errors a user
 can cause become one line on stderr and an exit code (see ``rrmon.errors``); ``--debug``
-shows the traceback instead.
+shows the traceback instead. Messages hold the user's own text (paths, SOURCE strings):
+printed as it is, never read as rich markup (``[…]``) or emoji codes (``:smile:``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from rrmon.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, Interrupted, RrmonError
 from rrmon.workers import install_stop_handlers, restore_handlers, stop_exit_code
@@ -27,7 +29,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     help="Contactless respiratory-rate monitoring from robot cameras.",
 )
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, emoji=False)  # user text is printed as it is
 _state = {"debug": False}
 
 
@@ -156,12 +158,14 @@ def _main() -> None:
     try:
         code = app(standalone_mode=False)
     except Interrupted as exc:  # a command said what its interrupted run kept
-        err_console.print(str(exc), highlight=False, soft_wrap=True)
+        err_console.print(escape(str(exc)), highlight=False, soft_wrap=True)
         _exit_interrupted()
     except RrmonError as exc:
         if _state["debug"]:
             raise
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         sys.exit(exc.exit_code)
     except (typer.Exit, SystemExit) as exc:
         code = getattr(exc, "exit_code", None)
@@ -179,7 +183,7 @@ def _main() -> None:
         if _state["debug"]:
             raise
         err_console.print(
-            f"[bold red]internal error:[/] {type(exc).__name__}: {exc} "
+            f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))} "
             "(run with --debug for the traceback and please report it)",
             highlight=False,
             soft_wrap=True,

@@ -121,6 +121,7 @@ def check_folder(label: str, folder: Path) -> None:
 
 
 def _check_file(label: str, path: Path, streamed: bool) -> None:
+    check_name(label, path)
     if path.is_dir():
         raise UsageError(f"{label} {path}: is a folder; give a file name (e.g. {path / 'x'})")
     dest = destination(path)
@@ -133,17 +134,16 @@ def _check_file(label: str, path: Path, streamed: bool) -> None:
             )
             raise UsageError(f"{label} {path}: {what}, not a regular file")
         return  # a pipe, a terminal or /dev/stdout: written as a stream
-    check_name(label, dest.path)
     check_folder(label, dest.path.parent)
 
 
 def check_name(label: str, path: Path) -> None:
     """Raise when a name in ``path`` is longer than its file system allows (255 bytes)."""
-    existing = path
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
+    existing = path.absolute()
+    while not os.path.isdir(existing) and existing != existing.parent:
+        existing = existing.parent  # os.path: a name too long is no error here
     try:
-        longest = os.pathconf(existing if existing.is_dir() else existing.parent, "PC_NAME_MAX")
+        longest = os.pathconf(existing, "PC_NAME_MAX")
     except (OSError, ValueError):
         longest = 255
     for part in path.parts:

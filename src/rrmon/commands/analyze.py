@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
 from rrmon.errors import Interrupted
@@ -18,15 +19,15 @@ from rrmon.timing import StageTimer
 if TYPE_CHECKING:
     from rrmon.analysis import Request
 
-console = Console(soft_wrap=True)
-err_console = Console(stderr=True, soft_wrap=True)
+console = Console(soft_wrap=True, emoji=False)
+err_console = Console(stderr=True, soft_wrap=True, emoji=False)
 DEMO_DIR = Path("demo-output")
 
 
 def warn(lines: list[str]) -> None:
     """Print notices (e.g. outputs about to be replaced) on stderr, one line each."""
     for line in lines:
-        err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
 
 
 def kept_telemetry(path: Path | None, since: float) -> str:
@@ -65,7 +66,7 @@ def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
         console.print(f"failure stage: {report['failure_stage']}")
     print_breathing(report)
     for w in report.get("warnings", []):
-        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
     print_written(written)
 
 
@@ -99,7 +100,7 @@ def print_breathing(report: dict[str, Any]) -> None:
 def print_written(written: Sequence[Path]) -> None:
     """One ``wrote PATH`` line per file."""
     for p in written:
-        console.print(f"wrote {p}", highlight=False)
+        console.print(f"wrote {escape(str(p))}", highlight=False)
 
 
 def analyze_command(
@@ -147,7 +148,7 @@ def analyze_command(
         modality=modality,
         platform=platform,
         config_file=config,
-        overrides=people_overrides(people, max_people),
+        overrides=people_overrides(people, max_people, roi),
         pose_model=pose_model,
         device=device,
         roi=parse_roi(roi),

@@ -17,7 +17,7 @@ from rich.console import Console
 
 from rrmon.config import Modality
 
-console = Console(soft_wrap=True)
+console = Console(soft_wrap=True, emoji=False)
 DEMO_SCENARIO = {
     "camera": "spot-rgb",
     "resolution": (960, 540),
@@ -50,9 +50,12 @@ def demo_command(
 ) -> None:
     """Simulate a 70 s video of a person breathing (paper protocol) and analyse it."""
     from rrmon.analysis import Request, analyze
-    from rrmon.commands.analyze import print_breathing
-    from rrmon.outputs import write_outputs
+    from rrmon.commands.analyze import print_breathing, warn
+    from rrmon.destinations import Outputs, check_destinations
+    from rrmon.outputs import OUT_FILES, write_outputs
 
+    # a file for --out: exit 2, not 4 (demo.mp4 there is reused, not replaced)
+    warn(check_destinations([], Outputs(folders={"--out": (out, OUT_FILES)})))
     video, truth = demo_video(out)
     report, result = analyze(Request(inputs={Modality.RGB: str(video)}))
     write_outputs(report, result, out)

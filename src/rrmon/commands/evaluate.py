@@ -12,15 +12,19 @@ from typing import TYPE_CHECKING
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from rrmon.errors import InputError, Interrupted, OutputError, UsageError
 from rrmon.evaluate.manifest import DEFAULT_GROUP_BY
 
 if TYPE_CHECKING:
-    from rrmon.evaluate import Summary
+    from collections.abc import Sequence
 
-console = Console()
-err_console = Console(stderr=True)
+    from rrmon.evaluate import Summary
+    from rrmon.evaluate.grid import GridSession
+
+console = Console(emoji=False)
+err_console = Console(stderr=True, emoji=False)
 
 
 def _resolution(text: str | None) -> tuple[int, int] | None:
@@ -40,14 +44,14 @@ def _print(summary: Summary, out: Path) -> None:
         highlight=False,
     )
     for p in summary.bad_rows:
-        console.print(f"[yellow]manifest[/] {p}", highlight=False)
+        console.print(f"[yellow]manifest[/] {escape(str(p))}", highlight=False)
     for sid, msg in summary.errors:
-        console.print(f"[yellow]error[/] {sid}: {msg}", highlight=False)
+        console.print(f"[yellow]error[/] {escape(f'{sid}: {msg}')}", highlight=False)
     tables = out / "tables.md"
     if tables in summary.files:
         typer.echo(tables.read_text())  # plain: Markdown must not be re-wrapped
     if summary.files:
-        console.print(f"wrote {len(summary.files)} files to {out}", highlight=False)
+        console.print(f"wrote {len(summary.files)} files to {escape(str(out))}", highlight=False)
 
 
 def _check_result(summary: Summary, manifest: Path, out: Path) -> None:
@@ -61,12 +65,38 @@ def _check_result(summary: Summary, manifest: Path, out: Path) -> None:
         )
 
 
+def _check_grid_manifest(path: Path, grid: Sequence[GridSession], force: bool) -> None:
+    """Refuse to replace a manifest.csv that is not this grid's (a user's own) unasked.
+
+    The same grid in the same folder writes the same manifest (a re-run resumes there).
+    """
+    from rrmon.atomic import csv_text
+    from rrmon.evaluate.grid import MANIFEST_FIELDS
+
+    if force or not path.is_file():
+        return
+    wanted = csv_text([s.manifest_row() for s in grid], MANIFEST_FIELDS)
+    try:
+        same = path.read_text(encoding="utf-8") == wanted
+    except (OSError, UnicodeDecodeError):
+        same = False
+    if not same:
+        raise UsageError(
+            f"--simulate-grid {path.parent}: {path} exists and is not this grid's manifest; "
+            "give another folder, or --force to replace it"
+        )
+
+
 def evaluate_command(
     manifest: Path = typer.Argument(None, help="CSV or YAML manifest, one row per session."),
     out: Path = typer.Option(None, help="Output folder (default: the --simulate-grid DIR)."),
     workers: int = typer.Option(2, min=1, help="Local worker processes."),
     scheduler: str = typer.Option(None, help="Dask scheduler address, e.g. tcp://host:8786."),
-    force: bool = typer.Option(False, "--force", help="Recompute cached sessions."),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help="Recompute cached sessions; with --simulate-grid, replace a different manifest.csv.",
+    ),
     config: Path = typer.Option(None, help="YAML file overriding profile settings."),
     pose_model: str = typer.Option(None, "--pose-model", help="Pose weights: path or name."),
     device: str = typer.Option(None, help="Pose device: cpu, cuda, cuda:0 …"),
@@ -97,6 +127,7 @@ def evaluate_command(
 
         grid = paper_grid(grid_scale, duration, _resolution(resolution), fps)
         check_folder("--simulate-grid", simulate_grid)
+        _check_grid_manifest(simulate_grid / "manifest.csv", grid, force)
         if out is not None:
             check_folder("--out", out)
         err_console.print(f"simulating {len(grid)} sessions into {simulate_grid}")

@@ -59,10 +59,21 @@ def parse_roi(text: str | None) -> FixedRoi | None:
     return x0, y0, x1, y1
 
 
-def people_overrides(people: str, max_people: int) -> dict[str, dict[str, object]]:
-    """``--people one|all`` and ``--max-people N`` as profile overrides (``pose``)."""
+def people_overrides(
+    people: str, max_people: int, roi: str | None = None
+) -> dict[str, dict[str, object]]:
+    """``--people one|all`` and ``--max-people N`` as profile overrides (``pose``).
+
+    ``--people all`` finds every person with the pose model; a fixed ``--roi`` replaces
+    the pose model with one region, so the two together are refused.
+    """
     if people not in ("one", "all"):
         raise UsageError(f"--people {people}: choose one or all")
+    if people == "all" and roi is not None:
+        raise UsageError(
+            "--people all needs the pose model to find each person; a fixed --roi measures "
+            "one region only: give one or the other"
+        )
     if people == "one":
         return {}
     return {"pose": {"people": "all", "max_people": max_people}}

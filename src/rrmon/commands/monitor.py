@@ -24,7 +24,7 @@ from rrmon.errors import Interrupted, OutputError, UsageError
 from rrmon.sinks import Sink
 from rrmon.timing import StageTimer
 
-console = Console()
+console = Console(emoji=False)
 
 
 def _summary(report: dict[str, Any]) -> None:
@@ -134,7 +134,7 @@ def monitor_command(
     """Monitor the respiratory rate live, with an update every 5 s."""
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
-    from rrmon.commands.analyze import kept_telemetry, telemetry_context, warn
+    from rrmon.commands.analyze import kept_telemetry, print_written, telemetry_context, warn
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.live import Monitor, run_monitor
@@ -147,7 +147,7 @@ def monitor_command(
     from rrmon.sources.multi import MultiSource, paced
     from rrmon.sources.ros2 import resolve_transport
 
-    overrides: dict[str, Any] = people_overrides(people, max_people)
+    overrides: dict[str, Any] = people_overrides(people, max_people, roi)
     if horizon is not None:
         overrides["rate"] = {"horizon_s": horizon}
     if redetect is not None:
@@ -179,14 +179,18 @@ def monitor_command(
     transport = resolve_transport(ros2_transport) if publish else None
     ros2_options = {"ros2_transport": transport, "ros2_qos": ros2_qos}
     endpoint = parse_endpoint(foxglove) if foxglove is not None else None
+    if ros_namespace is not None:
+        from rrmon.sinks.ros2 import namespace_prefix
+
+        namespace_prefix(ros_namespace)  # a name ROS 2 refuses: exit 2 now, not later
+    if mcap is not None:
+        check_mcap_path(mcap)  # before the notices: an existing file is refused, not replaced
     outputs = Outputs(
         files={"--jsonl": jsonl, "--json": json_path, "--telemetry": telemetry, "--mcap": mcap},
         streamed=frozenset({"--jsonl", "--json", "--mcap"}),
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
-    if mcap is not None:
-        check_mcap_path(mcap)
     timer = StageTimer()
     started = time.time()
     jsonl_sink: JsonlSink | None = None
@@ -261,8 +265,7 @@ def monitor_command(
     written = write_outputs(
         report, Run(seg.engine, seg.log), out, json_path, blur=not no_blur, telemetry_csv=csv
     )
-    for p in written:
-        console.print(f"wrote {p}", highlight=False)
+    print_written(written)
     if jsonl_error:
         raise OutputError(jsonl_error)
 

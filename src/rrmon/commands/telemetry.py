@@ -13,8 +13,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
-console = Console()
+console = Console(emoji=False)
 
 
 def _split_labels(labels: list[str] | None) -> list[str] | None:
@@ -24,12 +25,20 @@ def _split_labels(labels: list[str] | None) -> list[str] | None:
     return [part.strip() for item in labels for part in item.split(",") if part.strip()]
 
 
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
 def _check(inputs: list[Path], png: Path) -> None:
     """The figure must not overwrite a CSV it is drawn from (issue 17); say what it replaces."""
     from rrmon.destinations import Outputs, check_destinations
+    from rrmon.errors import UsageError
 
+    if png.suffix.lower() not in FIGURE_SUFFIXES:
+        raise UsageError(
+            f"--out {png}: a figure is written as {', '.join(FIGURE_SUFFIXES)}; give such a name"
+        )
     for line in check_destinations(inputs, Outputs(files={"--out": png})):
-        console.print(f"[yellow]warning:[/] {line}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
 
 
 CsvArg = Annotated[Path, typer.Argument(help="Telemetry CSV written by --telemetry.")]

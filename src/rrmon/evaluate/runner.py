@@ -175,7 +175,7 @@ def _progress(total: int, cached: int, console: Console | None) -> Iterator[Call
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
-        console=console or Console(stderr=True),
+        console=console or Console(stderr=True, emoji=False),
         disable=console is None and not sys.stderr.isatty(),
     )
     counts = {"done": 0, "failed": 0}

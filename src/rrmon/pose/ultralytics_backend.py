@@ -52,7 +52,13 @@ class UltralyticsPose:
         the model. Later results are unaffected.
         """
         if not self._warm:
-            self.detect(np.zeros((self._imgsz, self._imgsz, 3), dtype=np.uint8))
+            try:
+                self.detect(np.zeros((self._imgsz, self._imgsz, 3), dtype=np.uint8))
+            except (TypeError, ValueError, RuntimeError) as exc:  # ultralytics checks lazily
+                first = (str(exc).strip() or type(exc).__name__).splitlines()[0]
+                raise PoseModelError(
+                    f"cannot run the pose model '{self.name}' on --device {self._device}: {first}"
+                ) from None
             self._warm = True
 
     def detect(self, rgb: np.ndarray) -> list[Person]:

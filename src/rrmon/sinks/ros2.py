@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
+from rrmon.errors import UsageError
 from rrmon.sinks import Record
 from rrmon.sources.ros2 import RELIABLE_DEPTH, Transport, require_rclpy, resolve_transport
 
@@ -27,9 +29,22 @@ TOPICS = ("rr_bpm", "status", "events")
 ACK_S = 1.0
 
 
+_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
 def namespace_prefix(namespace: str) -> str:
-    """``rrmon``, ``/rrmon/`` → ``/rrmon``; ``/`` or empty → the root (``""``)."""
+    """``rrmon``, ``/rrmon/`` → ``/rrmon``; ``/`` or empty → the root (``""``).
+
+    Raises ``UsageError`` for a name ROS 2 refuses (a space, ``-``, a token that starts
+    with a digit, ``//``): ROS 2 names are tokens of letters, digits and ``_``.
+    """
     ns = namespace.strip("/")
+    bad = [t for t in ns.split("/") if not _NAME_TOKEN.fullmatch(t)] if ns else []
+    if bad:
+        raise UsageError(
+            f"--ros-namespace {namespace!r}: not a ROS 2 name ({bad[0]!r}); use letters, "
+            "digits and _ between slashes, not starting with a digit, e.g. /rrmon/robot_1"
+        )
     return "/" + ns if ns else ""
 
 

@@ -104,4 +104,6 @@ def read_samples(path: Path) -> list[Sample]:
                 )
     except OSError as exc:
         raise InputError(f"cannot read telemetry file {path}: {exc.strerror}") from None
+    except (UnicodeDecodeError, csv.Error):  # a video or other binary file given by mistake
+        raise InputError(f"{path} is not an rrmon telemetry CSV (not CSV text)") from None
     return samples
