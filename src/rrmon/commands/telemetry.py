@@ -33,11 +33,12 @@ def _check(inputs: list[Path], png: Path) -> None:
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.errors import UsageError
 
+    notices = check_destinations(inputs, Outputs(files={"--out": png}))
     if png.suffix.lower() not in FIGURE_SUFFIXES:
         raise UsageError(
             f"--out {png}: a figure is written as {', '.join(FIGURE_SUFFIXES)}; give such a name"
         )
-    for line in check_destinations(inputs, Outputs(files={"--out": png})):
+    for line in notices:
         console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
 
 
