@@ -174,3 +174,32 @@ def test_a_second_monitor_does_not_truncate_the_first_ones_file(tmp_path, monkey
     finally:
         first.terminate()
         first.communicate(timeout=60)
+
+
+def test_interrupted_while_streaming_names_the_files_in_place(tmp_path, monkeypatch):
+    """Ctrl-C while a pipe nobody reads holds the report: the folder's files are in place
+    (streams come last), and the message says so instead of "nothing written"."""
+    from test_faults_engine import ScriptedPose, frames, person
+
+    from rrmon import atomic
+    from rrmon.analysis import Run
+    from rrmon.config import Modality, load_profile
+    from rrmon.engine import Engine, run
+    from rrmon.errors import Interrupted
+    from rrmon.outputs import write_outputs
+    from rrmon.report import build_report
+
+    engine = Engine(load_profile("generic"), Modality.RGB, pose=ScriptedPose([person()]))
+    log = run(frames(20.0), engine)
+    report = build_report(engine, log, input_name="v.mp4", modality_reason="test")
+    fifo = tmp_path / "r.fifo"
+    os.mkfifo(fifo)
+
+    def blocked(_staged, _dest):
+        raise KeyboardInterrupt  # Ctrl-C while open() waits for a reader
+
+    monkeypatch.setattr(atomic, "_stream", blocked)
+    with pytest.raises(Interrupted, match="already written: .*report.json"):
+        write_outputs(report, Run(engine, log), tmp_path / "o", fifo)
+    assert (tmp_path / "o" / "report.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "r.fifo"]  # no temporary left

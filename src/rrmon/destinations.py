@@ -134,7 +134,8 @@ def _check_file(label: str, path: Path, streamed: bool) -> None:
             )
             raise UsageError(f"{label} {path}: {what}, not a regular file")
         return  # a pipe, a terminal or /dev/stdout: written as a stream
-    check_folder(label, dest.path.parent)
+    # the folder the user named, unless a link leads elsewhere
+    check_folder(label, dest.path.parent if path.is_symlink() else path.parent)
 
 
 def check_name(label: str, path: Path) -> None:

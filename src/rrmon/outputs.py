@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from rrmon.atomic import FileSet, write_json
 from rrmon.config import PoseConfig
-from rrmon.errors import OutputError
+from rrmon.errors import Interrupted, OutputError
 from rrmon.extract import chest_grid
 from rrmon.frames import Box
 from rrmon.overlay import roi_label
@@ -101,13 +101,24 @@ def write_outputs(
     """Write the report and, with ``out_dir``, the CSV and figures; returns the paths.
 
     Raises ``OutputError`` when a file cannot be written (disk full, folder removed):
-    nothing of this run is then in place and the previous files are unchanged.
+    nothing of this run is then in place and the previous files are unchanged. A
+    ``--json`` that is a pipe or device is written last (``rrmon.atomic``): interrupted
+    there, ``Interrupted`` names the files already in place.
     """
     if out_dir is None and json_path is None:
         return []
+    files = FileSet(out_dir, previous=OUT_FILES)
     try:
-        with FileSet(out_dir, previous=OUT_FILES) as files:
+        with files:
             _write(files, report, run, out_dir, json_path, blur, telemetry_csv)
+    except KeyboardInterrupt:
+        if not files.written:
+            raise
+        # the set was in place; a stream (a pipe nobody reads) was being written
+        done = ", ".join(str(p) for p in files.written)
+        raise Interrupted(
+            f"interrupted while writing {json_path}; already written: {done}"
+        ) from None
     except OSError as exc:
         reason = exc.strerror or str(exc) or type(exc).__name__
         raise OutputError(
