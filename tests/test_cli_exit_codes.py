@@ -380,3 +380,27 @@ def test_simulate_grid_does_not_replace_a_users_manifest(tmp_path, monkeypatch, 
     assert code == EXIT_USAGE and "--force" in err, err
     assert (grid / "manifest.csv").read_text() == "path,modality\nmine.mp4,rgb\n"
     assert sorted(p.name for p in grid.iterdir()) == ["manifest.csv"]
+
+
+@pytest.mark.slow
+def test_sigterm_while_simulating_a_grid_stops_at_once_and_cleans_up(tmp_path) -> None:
+    """Own hostile case: the grid's pool ran every queued render to the end after
+    SIGTERM (minutes), and the renders it killed left hidden temporaries."""
+    grid = tmp_path / "g"
+    proc = _start(
+        "evaluate", "--simulate-grid", str(grid), "--grid-scale", "0.02", "--duration", "60",
+        "--resolution", "320x180", "--workers", "2", cwd=tmp_path,
+    )  # fmt: skip
+
+    def rendering() -> bool:  # a worker has a temporary video open in the grid's folder
+        opened = [_open_files(p.pid) for p in _descendants(proc.pid)]
+        return any(str(grid / "videos") in name for names in opened for name in names)
+
+    _wait_for(rendering, proc)
+    procs = _descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=60)  # 63 renders would take many minutes
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert "Traceback" not in err and "interrupted while simulating" in err
+    assert _survivors(procs) == []
+    assert [p.name for p in (grid / "videos").iterdir() if p.name.startswith(".")] == []

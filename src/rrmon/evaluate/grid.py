@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,7 +30,7 @@ from rich.progress import track
 from rrmon.atomic import write_csv
 from rrmon.config import Modality
 from rrmon.evaluate.manifest import POSES
-from rrmon.evaluate.runner import mp_context
+from rrmon.evaluate.runner import as_finished
 
 DISTANCES_M = (2.0, 4.0, 6.0, 8.0)
 PAPER_CELLS: dict[tuple[Modality, str], tuple[int, ...]] = {
@@ -171,15 +170,14 @@ def write_grid(
 ) -> Path:
     """Render every session into ``root/videos`` (in parallel); return the manifest path."""
     root.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp_context()) as pool:
-        futures = [pool.submit(_render, s, str(root)) for s in sessions]
-        for fut in track(
-            as_completed(futures),
-            total=len(futures),
-            console=console,
-            description="simulating",
-            disable=console is None,
-        ):
-            fut.result()
+    calls = [(_render, (s, str(root))) for s in sessions]
+    for _i, fut in track(  # Ctrl-C or SIGTERM stops every worker (``as_finished``)
+        as_finished(calls, max(1, workers)),
+        total=len(calls),
+        console=console,
+        description="simulating",
+        disable=console is None,
+    ):
+        fut.result()
     rows = [s.manifest_row() for s in sessions]
     return write_csv(root / "manifest.csv", rows, MANIFEST_FIELDS)

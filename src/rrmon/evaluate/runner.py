@@ -72,17 +72,49 @@ def run_session(req: Request) -> Result:
     return {"ok": True, "report": report, "traces": traces, "elapsed_s": elapsed, "worker": worker}
 
 
-def _init_worker(threads: int) -> None:
-    """Share the machine's cores between workers; leave Ctrl-C to the parent."""
-    import signal
+class _Stopped(BaseException):
+    """SIGTERM in a pool worker, raised so that the task's ``finally`` blocks run."""
 
-    import cv2
-    import torch
+
+_in_task = False  # in a worker: whether a task is running (else SIGTERM exits at once)
+
+
+def _stop_worker(signum: int, _frame: object) -> None:
+    if not _in_task:
+        os._exit(128 + signum)
+    raise _Stopped
+
+
+def leave_stop_to_parent() -> None:
+    """A pool worker ignores Ctrl-C and SIGHUP (the parent decides, ``as_finished``);
+    SIGTERM from the parent ends it once the running task has cleaned up after itself
+    (a simulated video's temporaries)."""
+    import signal
 
     for name in ("SIGINT", "SIGHUP"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_worker)
 
+
+def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """Run one task in a worker; a SIGTERM during it exits the worker after its cleanup."""
+    global _in_task
+    _in_task = True
+    try:
+        return fn(*args)
+    except _Stopped:
+        os._exit(143)  # not back into the pool's loop: the parent is stopping it
+    finally:
+        _in_task = False
+
+
+def _init_worker(threads: int) -> None:
+    """Share the machine's cores between workers; leave Ctrl-C to the parent."""
+    import cv2
+    import torch
+
+    leave_stop_to_parent()
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
 
@@ -96,26 +128,43 @@ def mp_context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("spawn")
 
 
-def _local(jobs: Sequence[Job], workers: int) -> Iterator[tuple[Job, Result]]:
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    with held_signals() as stop:  # a stop signal ends the wait below, not the pool's locks
+def as_finished(
+    calls: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    workers: int,
+    initializer: Callable[..., None] = leave_stop_to_parent,
+    initargs: tuple[Any, ...] = (),
+) -> Iterator[tuple[int, Future]]:
+    """Run ``fn(*args)`` for each of ``calls`` on local worker processes; yield (index,
+    future) as each finishes.
+
+    A stop signal (Ctrl-C, SIGTERM, SIGHUP) ends the wait, not the pool's locks: the
+    workers still running are terminated and joined, then ``KeyboardInterrupt`` is
+    raised (see the module docstring). So does a caller that stops iterating early.
+    """
+    with held_signals() as stop:
         pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=mp_context(),
-            initializer=_init_worker,
-            initargs=(threads,),
+            initializer=initializer,
+            initargs=initargs,
         )
-        pending: dict[Future, Job] = {pool.submit(run_session, j.request): j for j in jobs}
+        pending = {pool.submit(_call, fn, args): i for i, (fn, args) in enumerate(calls)}
         try:
             while pending and not stop:
                 done, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    job = pending.pop(fut)
-                    yield job, _outcome(fut.result)
+                    yield pending.pop(fut), fut
         finally:
-            if pending:  # interrupted, or the caller gave up: the running sessions go
+            if pending:  # interrupted, or the caller gave up: the running calls go
                 _terminate(pool)
             pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _local(jobs: Sequence[Job], workers: int) -> Iterator[tuple[Job, Result]]:
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    calls = [(run_session, (j.request,)) for j in jobs]
+    for i, fut in as_finished(calls, workers, _init_worker, (threads,)):
+        yield jobs[i], _outcome(fut.result)
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:
