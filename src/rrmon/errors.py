@@ -7,6 +7,10 @@ Exit codes (documented in the README):
   4  internal error (a bug: please report it)
   5  the results could not be written (disk full, folder gone); the result was printed
   130  interrupted (Ctrl-C); one line says what was kept
+  143  ended by SIGTERM, 129 by SIGHUP: handled exactly as Ctrl-C (``rrmon.workers``)
+
+``monitor`` ends its session on Ctrl-C, SIGTERM or SIGHUP as at the end of its input:
+the summary and the report are written and the exit code is that of the session (0).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ and grid) and, with ``--telemetry``, ``telemetry.png``. The files of one run, wi
 ``--json FILE``, are written as one set (``rrmon.atomic.FileSet``): all or none, and
 the previous run's files in DIR are replaced together, never mixed with the new ones.
 
-Privacy: ``roi.png`` is the only image of a scene rrmon writes. Faces are blurred
+Privacy: ``roi.png`` is the only image file of a scene rrmon writes (the monitor's
+live overlay, ``rrmon.live``, is blurred by the same rules). Faces are blurred
 unless ``blur=False`` (``--no-blur``): those of every person the pose model found in the
 frame. With a fixed ``--roi`` no pose ran on that frame, so the pose model runs on it
 now, once, only to find faces; everything outside the ROI is blurred too. Where no pose
