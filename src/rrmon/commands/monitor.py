@@ -183,14 +183,15 @@ def monitor_command(
         from rrmon.sinks.ros2 import namespace_prefix
 
         namespace_prefix(ros_namespace)  # a name ROS 2 refuses: exit 2 now, not later
-    if mcap is not None:
-        check_mcap_path(mcap)  # before the notices: an existing file is refused, not replaced
     outputs = Outputs(
         files={"--jsonl": jsonl, "--json": json_path, "--telemetry": telemetry, "--mcap": mcap},
         streamed=frozenset({"--jsonl", "--json", "--mcap"}),
         folders={"--out": (out, OUT_FILES)},
     )
-    warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
+    notices = check_destinations([*req.inputs.values(), config, pose_model], outputs)
+    if mcap is not None:
+        check_mcap_path(mcap)  # before the notices: an existing file is refused, not replaced
+    warn(notices)
     timer = StageTimer()
     started = time.time()
     jsonl_sink: JsonlSink | None = None
