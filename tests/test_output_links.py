@@ -203,3 +203,46 @@ def test_interrupted_while_streaming_names_the_files_in_place(tmp_path, monkeypa
         write_outputs(report, Run(engine, log), tmp_path / "o", fifo)
     assert (tmp_path / "o" / "report.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "r.fifo"]  # no temporary left
+
+
+# --- own hostile case: the disk fills up under --telemetry ---------------------------
+
+
+class _FullDisk:
+    """A file whose writes fail as on a full disk (ENOSPC), after ``room`` of them."""
+
+    def __init__(self, fh, room: int) -> None:
+        self._fh, self._room = fh, room
+
+    def write(self, text: str) -> int:
+        import errno
+
+        if self._room <= 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self._room -= 1
+        return self._fh.write(text)
+
+    def __getattr__(self, name: str):
+        return getattr(self._fh, name)
+
+
+def test_a_full_disk_under_telemetry_keeps_the_summary_and_leaves_no_partial(tmp_path):
+    """Was exit 4 "internal error: No space left on device" and a hidden .partial."""
+    import csv
+    import time
+
+    from rrmon.telemetry import TelemetrySampler
+
+    path = tmp_path / "t.csv"
+    path.write_text("the previous run's\n")
+    with TelemetrySampler(path, interval_s=0.01, sources=[]) as tel:
+        tel._file = _FullDisk(tel._file, room=3)
+        tel._writer = csv.writer(tel._file)
+        deadline = time.monotonic() + 30
+        while len(tel.samples) < 6 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert tel.error and "No space left on device" in tel.error
+    assert len(tel.samples) >= 6  # sampling went on; the summary has them all
+    assert tel.error in tel.summary()["notes"]
+    assert path.read_text() == "the previous run's\n"  # not replaced by a cut-short CSV
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]

@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
-from rrmon.errors import Interrupted
+from rrmon.errors import Interrupted, OutputError
 from rrmon.timing import StageTimer
 
 if TYPE_CHECKING:
@@ -51,6 +51,9 @@ def attach_telemetry(report: dict[str, Any], tel: Any) -> Path | None:
     if tel is None:
         return None
     report["telemetry"] = tel.summary()
+    if tel.error:  # the CSV could not be written: no figure of an older one
+        report["warnings"].append(tel.error)
+        return None
     return Path(tel.path)
 
 
@@ -183,6 +186,8 @@ def analyze_command(
             "are unchanged"
         ) from None
     print_written(written)
+    if tel is not None and tel.error:  # a full disk stopped the telemetry CSV: exit 5
+        raise OutputError(tel.error)
 
 
 def _run(req: Request, telemetry: Path | None, interval: float, quiet: bool) -> tuple[Any, ...]:

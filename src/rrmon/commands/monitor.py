@@ -134,7 +134,13 @@ def monitor_command(
     """Monitor the respiratory rate live, with an update every 5 s."""
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
-    from rrmon.commands.analyze import kept_telemetry, print_written, telemetry_context, warn
+    from rrmon.commands.analyze import (
+        attach_telemetry,
+        kept_telemetry,
+        print_written,
+        telemetry_context,
+        warn,
+    )
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.live import Monitor, run_monitor
@@ -254,10 +260,7 @@ def monitor_command(
         report["ros2"] = _ros2_section(transport, ros2_specs, ros2_qos, ros_namespace)
     if fox is not None:
         report["foxglove"] = fox.describe()
-    csv = None
-    if tel is not None:
-        report["telemetry"] = tel.summary()
-        csv = Path(tel.path) if out else None
+    csv = attach_telemetry(report, tel)  # drawn into --out only
     jsonl_error = jsonl_sink.error if jsonl_sink is not None else None
     if jsonl_error:
         report["warnings"].append(jsonl_error)
@@ -267,8 +270,9 @@ def monitor_command(
         report, Run(seg.engine, seg.log), out, json_path, blur=not no_blur, telemetry_csv=csv
     )
     print_written(written)
-    if jsonl_error:
-        raise OutputError(jsonl_error)
+    for error in (jsonl_error, tel.error if tel is not None else None):
+        if error:
+            raise OutputError(error)
 
 
 def register(app: typer.Typer) -> None:

@@ -12,6 +12,7 @@ half-written ``path``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import logging
 import os
@@ -78,16 +79,19 @@ class TelemetrySampler:
         self._tmp = self._target.with_name(f".{self._target.name[:100]}.partial")
         self._t0 = 0.0
         self._wall_s: float | None = None
+        self.error: str | None = None  # why the CSV could not be written (a full disk)
 
     def __enter__(self) -> TelemetrySampler:
         try:
             self._target.parent.mkdir(parents=True, exist_ok=True)
             self._file = self._tmp.open("w", newline="")
-        except OSError as exc:
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(COLUMNS)
+            self._file.flush()
+        except OSError as exc:  # a full disk too: before any work, nothing left behind
+            with contextlib.suppress(OSError):
+                self._tmp.unlink()
             raise UsageError(f"cannot write telemetry file {self.path}: {exc.strerror}") from None
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(COLUMNS)
-        self._file.flush()
         if self._given_sources is None:
             self._sources, self._notes = open_sources(self.interval_s)
         else:
@@ -112,8 +116,15 @@ class TelemetrySampler:
         self._wall_s = now - self._t0
         for source in self._sources:
             source.close()
-        self._file.close()
-        os.replace(self._tmp, self._target)
+        try:
+            self._file.close()
+        except OSError as exc:
+            if self.error is None:
+                self._failed(exc)
+        if self.error is None:
+            os.replace(self._tmp, self._target)
+        else:  # a CSV cut short by a full disk is no telemetry file: the previous stays
+            self._tmp.unlink(missing_ok=True)
 
     def _run(self) -> None:
         ticks = 1
@@ -150,8 +161,21 @@ class TelemetrySampler:
             **values,
         )
         self._samples.append(sample)
-        self._writer.writerow(format_row(sample))
-        self._file.flush()
+        if self.error is not None:
+            return
+        try:
+            self._writer.writerow(format_row(sample))
+            self._file.flush()
+        except OSError as exc:  # a full disk: the samples stay in memory for the summary
+            self._failed(exc)
+
+    def _failed(self, exc: OSError) -> None:
+        self.error = (
+            f"--telemetry {self.path}: writing stopped after {len(self._samples) - 1} "
+            f"samples ({exc.strerror or exc}); the file was not written"
+        )
+        log.warning(self.error)
+        self._notes.append(self.error)
 
     @property
     def samples(self) -> list[Sample]:
