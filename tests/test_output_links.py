@@ -246,3 +246,23 @@ def test_a_full_disk_under_telemetry_keeps_the_summary_and_leaves_no_partial(tmp
     assert tel.error in tel.summary()["notes"]
     assert path.read_text() == "the previous run's\n"  # not replaced by a cut-short CSV
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
+
+
+def test_jsonl_to_standard_output_redirected_to_a_file(video, tmp_path):
+    """Own hostile case: ``monitor --jsonl /dev/stdout > file``: the summary, printed at
+    the end, overwrote the first records (two descriptions of one file, two offsets)."""
+    stdout_link = tmp_path / "stdout"
+    stdout_link.symlink_to("/proc/self/fd/1")
+    captured = tmp_path / "captured.txt"
+    args = ["monitor", str(video), "--roi", ROI, "-q", "--jsonl", str(stdout_link)]
+    with captured.open("w") as fh:
+        result = subprocess.run(
+            [sys.executable, "-m", "rrmon", *args],
+            stdout=fh, stderr=subprocess.PIPE, text=True, timeout=300,
+        )  # fmt: skip
+    assert result.returncode == EXIT_OK, result.stderr
+    lines = captured.read_text().splitlines()
+    end = next(i for i, line in enumerate(lines) if line.startswith("session ended"))
+    records = [json.loads(line) for line in lines[:end]]  # every record whole
+    updates = sum(r["kind"] == "window" for r in records)
+    assert updates >= 1 and f"updates: {updates} " in lines[end + 1]

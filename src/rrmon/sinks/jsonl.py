@@ -19,6 +19,7 @@ import stat
 from pathlib import Path
 from typing import TextIO
 
+from rrmon.atomic import destination
 from rrmon.errors import UsageError
 from rrmon.sinks import Record
 
@@ -62,7 +63,15 @@ class JsonlSink:
 
 
 def _open_locked(path: Path) -> TextIO:
-    """``path`` opened for writing, emptied once this process holds its lock."""
+    """``path`` opened for writing, emptied once this process holds its lock.
+
+    ``/dev/stdout`` (or another of this process's descriptors) is written through that
+    descriptor, sharing its file offset: redirected to a file, the records and what the
+    command prints follow each other instead of overwriting each other.
+    """
+    fd = destination(path).fd
+    if fd is not None:
+        return os.fdopen(os.dup(fd), "w", encoding="utf-8")
     fh = path.open("a", encoding="utf-8")  # "w" would empty it before the lock is asked
     if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
         return fh  # a pipe or a terminal: nothing to lock or empty
