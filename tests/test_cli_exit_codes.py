@@ -161,3 +161,246 @@ def _children(pid: int) -> list[str]:
         return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
     except OSError:
         return []
+
+
+# --- SIGTERM and the process pool (issue 24, items 8 and 9) --------------------------
+
+EXIT_TERMINATED = 143  # 128 + SIGTERM: a run that SIGTERM ended says so
+
+
+def _wait_for(predicate, proc: subprocess.Popen, timeout: float = 180.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            out, err = proc.communicate()
+            pytest.fail(f"the command ended before it was signalled:\n{out}\n{err}")
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_sigterm_ends_a_monitor_session_as_ctrl_c_does(long_video, tmp_path) -> None:
+    """Item 8: SIGTERM gave exit 143, no summary and no report."""
+    import json
+
+    jsonl, report = tmp_path / "u.jsonl", tmp_path / "r.json"
+    proc = _start(
+        "monitor", str(long_video), "--roi", ROI, "--jsonl", str(jsonl), "--json", str(report),
+        "-q", "--realtime", cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: jsonl.exists() and jsonl.read_text().count("\n") >= 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err  # as after Ctrl-C: the session ended, its report written
+    assert "session ended (interrupted)" in out and "Traceback" not in err
+    assert json.loads(report.read_text())["live"]["ended_by"] == "interrupted"
+
+
+@pytest.fixture(scope="module")
+def other_video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A second long recording (its own content: the cache keys sessions by content)."""
+    return write_mp4(
+        tmp_path_factory.mktemp("other") / "other.mp4", breathing_frames(240.0, seed=1)
+    )
+
+
+def _descendants(pid: int) -> list:
+    import psutil
+
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _survivors(procs: list, timeout: float = 60.0) -> list[int]:
+    """The processes among ``procs`` still running after ``timeout`` seconds."""
+    import psutil
+
+    _gone, alive = psutil.wait_procs(procs, timeout=timeout)
+    for p in alive:  # do not leave them to the next test
+        p.kill()
+    return [p.pid for p in alive]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("how", "code"), [("SIGTERM", EXIT_TERMINATED), ("Ctrl-C", EXIT_INTERRUPTED)]
+)
+def test_a_signal_to_evaluate_stops_every_worker(how, code, long_video, other_video, tmp_path):
+    """Item 9: SIGTERM orphaned the forkserver and both workers; Ctrl-C printed the workers'
+    tracebacks (and once "internal error: release unlocked lock")."""
+    (tmp_path / "m.csv").write_text(
+        f"path,modality,platform\n{long_video},rgb,generic\n{other_video},rgb,generic\n"
+    )
+    proc = _start("evaluate", "m.csv", "--out", "study", "--workers", "2", cwd=tmp_path)
+
+    def both_working() -> bool:  # each worker has its session's video open
+        videos = (str(long_video), str(other_video))
+        opened = [_open_files(p.pid) for p in _descendants(proc.pid)]
+        return all(any(v in names for names in opened) for v in videos)
+
+    _wait_for(both_working, proc)
+    procs = _descendants(proc.pid)  # the forkserver, the workers, the resource tracker
+    if how == "SIGTERM":
+        proc.send_signal(signal.SIGTERM)
+    else:
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends it: to every process
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    line = _one_line(err, after_progress=True)
+    assert line.startswith("interrupted;") and "no tables written" in line, line
+    assert _survivors(procs) == []
+    assert (tmp_path / "study" / "cache").is_dir()  # the cache is kept for a resume
+
+
+@pytest.mark.slow
+def test_sigterm_in_simulate_leaves_no_temporaries(tmp_path) -> None:
+    """Low item: hidden 0-byte temporaries stayed after SIGTERM."""
+    out = tmp_path / "sim.mp4"
+    proc = _start(
+        "simulate", str(out), "--duration", "120", "--resolution", "320x180", "--fps", "10",
+        cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: any(n.startswith(str(tmp_path)) for n in _open_files(proc.pid)), proc)
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert _one_line(err).startswith("interrupted;")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_honours_the_umask(tmp_path, monkeypatch, capsys) -> None:
+    """Low item: the video and its truth were 0600 whatever the umask."""
+    old = os.umask(0o022)
+    try:
+        out = tmp_path / "s.mp4"
+        args = ("simulate", str(out), "--duration", "16", "--resolution", "160x90", "--fps", "8")
+        code, _o, err = run_main(monkeypatch, capsys, *args)
+    finally:
+        os.umask(old)
+    assert code == 0, err
+    assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {
+        "s.mp4": 0o644, "s.json": 0o644,
+    }  # fmt: skip
+
+
+# --- a closed standard output (issue 24, item 12) ------------------------------------
+
+
+def test_a_closed_stdout_does_not_lose_the_report(video, tmp_path) -> None:
+    """``analyze … --json r.json -q | head -1``: exit 1, no message, r.json not written."""
+    proc = _start("analyze", str(video), "--roi", ROI, "--json", "r.json", "-q", cwd=tmp_path)
+    proc.stdout.close()  # the reader has gone before the first line
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 0, err
+    assert err == ""
+    assert (tmp_path / "r.json").is_file()
+
+
+# --- low items of issue 24: a clear message and exit 2/3, never "internal error" ------
+
+LONG = "a" * 300
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "words"),
+    [
+        (("analyze", "{video}", "--device", "tpu", "-q"), 2, "--device tpu"),
+        (("monitor", "{video}", "--roi", ROI, "--ros-namespace", "bad ns"), 2, "not a ROS 2 name"),
+        (("analyze", "{video}", "--pose-model", "{video}", "-q"), 2, "pose model"),
+        (("analyze", "{video}", "--pose-model", "{tmp}", "-q"), 2, "pose model"),
+        (("telemetry", "plot", "{video}"), 3, "not an rrmon telemetry CSV"),
+        (("telemetry", "compare", "{video}", "--out", "{tmp}/x.txt"), 2, "a figure is written"),
+        (("demo", "--out", "{video}"), 2, "is a file, not a folder"),
+        (("analyze", "{video}", "--roi", ROI, "--out", "{tmp}/" + LONG), 2, "the name is 300"),
+        (("simulate", "{tmp}/" + LONG + ".mp4"), 2, "the name is 304"),
+        (("analyze", "{video}", "--people", "all", "--roi", ROI), 2, "--people all"),
+    ],
+)
+def test_low_items_are_usage_or_input_errors(
+    args, code, words, video, tmp_path, monkeypatch, capsys
+):
+    names = {"video": video, "tmp": tmp_path}
+    got, out, err = run_main(monkeypatch, capsys, *(a.format(**names) for a in args))
+    assert got == code, err
+    assert "internal error" not in err and "Traceback" not in err
+    assert words in err, err
+    assert "RR:" not in out  # refused before any analysis
+
+
+def test_a_too_long_json_name_fails_before_the_analysis(video, tmp_path, monkeypatch, capsys):
+    """A 256-character name: exit 2 at once (was exit 5 after the analysis, for 250)."""
+    code, out, err = run_main(
+        monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "--json",
+        str(tmp_path / ("b" * 251 + ".json")), "-q",
+    )  # fmt: skip
+    assert code == EXIT_USAGE and "the name is 256 bytes long" in err and "RR:" not in out
+    fits = tmp_path / ("b" * 250 + ".json")  # 255 bytes: the longest a name may be
+    code, _out, err = run_main(
+        monkeypatch, capsys, "analyze", str(video), "--roi", ROI, "--json", str(fits), "-q"
+    )
+    assert code == 0, err
+    assert fits.is_file() and [p.name for p in tmp_path.iterdir()] == [fits.name]
+
+
+@pytest.mark.parametrize(
+    ("args", "shown"),
+    [
+        (("analyze", "localhost:abc", "-q"), "localhost:abc"),
+        (("analyze", "camera:abc", "-q"), "camera:abc"),
+        (("analyze", "x:smile:.mp4", "-q"), "x:smile:.mp4"),
+        (("analyze", "[bold]x[/].mp4", "-q"), "[bold]x[/].mp4"),
+        (("analyze", "{video}", "--device", "cuda:abc", "-q"), "cuda:abc"),
+    ],
+)
+def test_messages_show_the_users_text_as_given(args, shown, video, monkeypatch, capsys):
+    """Rich read ``:abc:`` as an emoji code (``localhost🔤``) and ``[bold]`` as markup."""
+    _code, _out, err = run_main(monkeypatch, capsys, *(a.format(video=video) for a in args))
+    assert shown in err, err
+
+
+def test_an_existing_mcap_is_one_error_without_a_warning(video, tmp_path, monkeypatch, capsys):
+    existing = tmp_path / "x.mcap"
+    existing.write_bytes(b"mine")
+    code, _out, err = run_main(
+        monkeypatch, capsys, "monitor", str(video), "--roi", ROI, "--mcap", str(existing), "-q"
+    )
+    assert code == EXIT_USAGE and "never overwrites" in err
+    assert "warning" not in err and existing.read_bytes() == b"mine"
+
+
+def test_simulate_grid_does_not_replace_a_users_manifest(tmp_path, monkeypatch, capsys) -> None:
+    grid = tmp_path / "g"
+    grid.mkdir()
+    (grid / "manifest.csv").write_text("path,modality\nmine.mp4,rgb\n")
+    args = ("evaluate", "--simulate-grid", str(grid), "--grid-scale", "0.01", "--duration", "16")
+    code, _out, err = run_main(monkeypatch, capsys, *args, "--resolution", "160x90")
+    assert code == EXIT_USAGE and "--force" in err, err
+    assert (grid / "manifest.csv").read_text() == "path,modality\nmine.mp4,rgb\n"
+    assert sorted(p.name for p in grid.iterdir()) == ["manifest.csv"]
+
+
+@pytest.mark.slow
+def test_sigterm_while_simulating_a_grid_stops_at_once_and_cleans_up(tmp_path) -> None:
+    """Own hostile case: the grid's pool ran every queued render to the end after
+    SIGTERM (minutes), and the renders it killed left hidden temporaries."""
+    grid = tmp_path / "g"
+    proc = _start(
+        "evaluate", "--simulate-grid", str(grid), "--grid-scale", "0.02", "--duration", "60",
+        "--resolution", "320x180", "--workers", "2", cwd=tmp_path,
+    )  # fmt: skip
+
+    def rendering() -> bool:  # a worker has a temporary video open in the grid's folder
+        opened = [_open_files(p.pid) for p in _descendants(proc.pid)]
+        return any(str(grid / "videos") in name for names in opened for name in names)
+
+    _wait_for(rendering, proc)
+    procs = _descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=60)  # 63 renders would take many minutes
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert "Traceback" not in err and "interrupted while simulating" in err
+    assert _survivors(procs) == []
+    assert [p.name for p in (grid / "videos").iterdir() if p.name.startswith(".")] == []

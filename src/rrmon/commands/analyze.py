@@ -11,7 +11,7 @@ import typer
 
 from rrmon.commands.summary import console, print_summary, print_written, warn
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
-from rrmon.errors import Interrupted, UsageError
+from rrmon.errors import Interrupted, OutputError, UsageError
 from rrmon.timing import StageTimer
 
 if TYPE_CHECKING:
@@ -41,6 +41,9 @@ def attach_telemetry(report: dict[str, Any], tel: Any) -> Path | None:
     if tel is None:
         return None
     report["telemetry"] = tel.summary()
+    if tel.error:  # the CSV could not be written: no figure of an older one
+        report["warnings"].append(tel.error)
+        return None
     return Path(tel.path)
 
 
@@ -110,7 +113,7 @@ def analyze_command(
         modality=modality,
         platform=platform,
         config_file=config,
-        overrides=people_overrides(people, max_people),
+        overrides=people_overrides(people, max_people, roi),
         pose_model=pose_model,
         device=device,
         roi=parse_roi(roi),
@@ -135,6 +138,7 @@ def analyze_command(
         geo = read_geo(bag, fix_topic, camera_info_topic)  # a wrong topic fails before the run
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
+        streamed=frozenset({"--json"}),
         folders={"--out": (out, OUT_FILES)},
     )
     warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
@@ -164,6 +168,8 @@ def analyze_command(
         located = _locate(geo, heading, report, result) if geo is not None else None
         written.append(write_casualty_reports(casualty_report, report, where, system, located))
     print_written(written)
+    if tel is not None and tel.error:  # a full disk stopped the telemetry CSV: exit 5
+        raise OutputError(tel.error)
 
 
 def _locate(geo: Any, heading: float, report: dict[str, Any], result: Any) -> dict[int, Any]:

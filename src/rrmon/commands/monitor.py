@@ -27,7 +27,7 @@ from rrmon.errors import Interrupted, OutputError, UsageError
 from rrmon.sinks import Sink
 from rrmon.timing import StageTimer
 
-console = Console()
+console = Console(emoji=False)
 
 
 def _summary(report: dict[str, Any]) -> None:
@@ -127,6 +127,9 @@ def monitor_command(
     mcap: Path = typer.Option(
         None, "--mcap", help="Record the Foxglove channels to this new MCAP file."
     ),
+    no_blur: bool = typer.Option(
+        False, "--no-blur", help="Do not blur the images (roi.png, the Foxglove /rrmon/roi)."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     casualty_reports: Path = typer.Option(
@@ -175,9 +178,9 @@ def monitor_command(
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
     from rrmon.casualty import parse_location
-    from rrmon.commands.analyze import kept_telemetry, telemetry_context
+    from rrmon.commands.analyze import attach_telemetry, kept_telemetry, telemetry_context
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
-    from rrmon.commands.summary import warn
+    from rrmon.commands.summary import print_written, warn
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.inputs import is_ros2
     from rrmon.live import Monitor, run_monitor
@@ -189,7 +192,7 @@ def monitor_command(
     from rrmon.sources.multi import MultiSource, paced
     from rrmon.sources.ros2 import resolve_transport
 
-    overrides: dict[str, Any] = people_overrides(people, max_people)
+    overrides: dict[str, Any] = people_overrides(people, max_people, roi)
     if horizon is not None:
         overrides["rate"] = {"horizon_s": horizon}
     if redetect is not None:
@@ -236,6 +239,10 @@ def monitor_command(
         if board_at is None:
             raise UsageError("--board-token-file applies to --board only")
         board_token = read_token(board_token_file, "--board-token-file")
+    if ros_namespace is not None:
+        from rrmon.sinks.ros2 import namespace_prefix
+
+        namespace_prefix(ros_namespace)  # a name ROS 2 refuses: exit 2 now, not later
     outputs = Outputs(
         files={
             "--jsonl": jsonl,
@@ -244,12 +251,13 @@ def monitor_command(
             "--mcap": mcap,
             "--casualty-reports": casualty_reports,
         },
-        streamed=frozenset({"--jsonl", "--mcap", "--casualty-reports"}),
+        streamed=frozenset({"--jsonl", "--json", "--mcap", "--casualty-reports"}),
         folders={"--out": (out, OUT_FILES)},
     )
-    warn(check_destinations([*req.inputs.values(), config, pose_model], outputs))
+    notices = check_destinations([*req.inputs.values(), config, pose_model], outputs)
     if mcap is not None:
-        check_mcap_path(mcap)
+        check_mcap_path(mcap)  # before the notices: an existing file is refused, not replaced
+    warn(notices)
     timer = StageTimer()
     started = time.time()
     jsonl_sink: JsonlSink | None = None
@@ -257,14 +265,15 @@ def monitor_command(
     reporter = http = reports_sink = board_server = None
     try:
         with ExitStack() as stack:
+            sinks: list[Sink] = []
+            if jsonl is not None:  # first: a file another session writes is refused here
+                jsonl_sink = JsonlSink(jsonl)
+                stack.callback(jsonl_sink.close)  # closing twice (below) is harmless
+                sinks.append(jsonl_sink)
             sources = open_inputs(req.inputs, req.source_options, stack, ros2_options)
             choice = choose_modality(sources, modality, profile)
             merged = MultiSource(sources)
             stack.callback(merged.close)
-            sinks: list[Sink] = []
-            if jsonl is not None:
-                jsonl_sink = JsonlSink(jsonl)
-                sinks.append(jsonl_sink)
             title = f"rrmon monitor — {merged.name}"
             publisher = None
             if publish:
@@ -337,6 +346,7 @@ def monitor_command(
                 choice.reason,
                 sinks,
                 switcher,
+                blur=not no_blur,
             )
             stream = paced(merged) if realtime and not merged.live else merged
             tel = stack.enter_context(telemetry_context(telemetry, telemetry_interval, timer))
@@ -358,10 +368,7 @@ def monitor_command(
             report["ros2"]["published"].append(f"{ns}/{REPORT_TOPIC}")
     if fox is not None:
         report["foxglove"] = fox.describe()
-    csv = None
-    if tel is not None:
-        report["telemetry"] = tel.summary()
-        csv = Path(tel.path) if out else None
+    csv = attach_telemetry(report, tel)  # drawn into --out only
     if reporter is not None:
         report["casualty_reports"] = {
             "reports": reporter.reports,
@@ -384,11 +391,13 @@ def monitor_command(
             highlight=False,
         )
     seg = monitor.segment
-    written = write_outputs(report, Run(seg.engine, seg.log), out, json_path, telemetry_csv=csv)
-    for p in written:
-        console.print(f"wrote {p}", highlight=False)
-    if jsonl_error:
-        raise OutputError(jsonl_error)
+    written = write_outputs(
+        report, Run(seg.engine, seg.log), out, json_path, blur=not no_blur, telemetry_csv=csv
+    )
+    print_written(written)
+    for error in (jsonl_error, tel.error if tel is not None else None):
+        if error:
+            raise OutputError(error)
 
 
 def _geo(source: str | None, fix: str | None, info: str | None, heading: Any, where: Any) -> Any:

@@ -13,15 +13,17 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 
-console = Console(soft_wrap=True)
-err_console = Console(stderr=True, soft_wrap=True)
+# emoji off and the user's text escaped: "x:smile:.mp4" and "localhost:abc" print as typed
+console = Console(soft_wrap=True, emoji=False)
+err_console = Console(stderr=True, soft_wrap=True, emoji=False)
 
 
 def warn(lines: list[str]) -> None:
     """Print notices (e.g. outputs about to be replaced) on stderr, one line each."""
     for line in lines:
-        err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
 
 
 def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
@@ -36,7 +38,7 @@ def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
         console.print(f"failure stage: {report['failure_stage']}")
     print_breathing(report)
     for w in report.get("warnings", []):
-        console.print(f"[yellow]warning:[/] {w}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
     print_written(written)
 
 
@@ -84,4 +86,4 @@ def print_breathing(report: dict[str, Any]) -> None:
 def print_written(written: Sequence[Path]) -> None:
     """One ``wrote PATH`` line per file."""
     for p in written:
-        console.print(f"wrote {p}", highlight=False)
+        console.print(f"wrote {escape(str(p))}", highlight=False)
