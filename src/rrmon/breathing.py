@@ -10,8 +10,8 @@ decision, stated in three sentences:
    applies: a drop of ≥ 90 % for ≥ 10 s is an apnea, of ≥ 30 % for ≥ 10 s a hypopnea
    (AASM Manual for the Scoring of Sleep and Associated Events v2.6, respiratory rules
    1A and 1B). The excursion is the in-band power above the noise floor; a fall into
-   the noise (within ``floor_ratio`` floors) counts as the largest excursion the noise
-   could hide, so it is an apnea only where the baseline stood 100 floors above it.
+   the noise (within ``floor_ratio`` floors) is no breathing where the SQI finds no
+   periodic breathing either, and otherwise the largest excursion the noise could hide.
 2. **Against the detection limit.** Without such a baseline, breathing is called absent
    only where the weakest normal breathing would have stood ``detect_snr`` noise floors
    above the noise (``detectability``: the subject's scale in pixels per metre, from the
@@ -415,7 +415,7 @@ def check_breathing(
     visible = any(lim.detectable for lim in seen)
     quiet = False
     drops = [
-        _drop(amps[m], state.baseline_of(m), k, cfg.floor_ratio)
+        _drop(amps[m], state.baseline_of(m), k, cfg.floor_ratio, accepted[m])
         for m in amps
         if state.baseline_of(m)
     ]
@@ -464,25 +464,30 @@ def check_breathing(
 
 
 def _drop(
-    amp: Amplitude, baseline: tuple[np.ndarray, ...], k: int, floor_ratio: float
+    amp: Amplitude,
+    baseline: tuple[np.ndarray, ...],
+    k: int,
+    floor_ratio: float,
+    periodic: bool,
 ) -> tuple[np.ndarray, float, float]:
     """Excursion over the baseline's: per sample (smoothed envelope), for the window, and
     the baseline's excess over this window's noise floor (how well it can tell a drop).
 
     Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
     power), median over the blocks; the excess is the power above the noise floor. A
-    sample whose envelope lies within ``floor_ratio`` floors reads as the largest
-    excursion the noise could hide, √((floor_ratio − 1) · floor / baseline): a fall into
-    the noise proves an apnea's 90 % drop only from a baseline 100 floors above it, and
-    a hypopnea's from one 2 floors above it; between, it is what it proves, no more.
+    sample whose envelope lies within ``floor_ratio`` floors has no excursion left that
+    the camera can see: 0 where the SQI finds no periodic breathing in this measure
+    either (``periodic`` False: a medic watching would count no breath), else the largest
+    excursion the noise could hide, √((floor_ratio − 1) · floor / baseline), which is an
+    apnea's 90 % drop only from a baseline 100 floors above the noise.
     """
     ref = reference_blocks(baseline, amp, k)
     base = np.maximum(np.median(np.stack(baseline), axis=0)[ref], 1e-30)
     env = amp.envelope[:, ref]
     ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
     within = np.median(env / np.maximum(amp.floor[ref], 1e-30), axis=1) <= floor_ratio
-    # fallen into the noise: read at the largest excursion the noise could hide
-    ratio_t[within] = float(np.median(np.sqrt((floor_ratio - 1.0) * amp.floor[ref] / base)))
+    hidden = float(np.median(np.sqrt((floor_ratio - 1.0) * amp.floor[ref] / base)))
+    ratio_t[within] = hidden if periodic else 0.0
     strength = float(np.median(base / np.maximum(amp.floor[ref], 1e-30)))
     return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base))), strength
 
