@@ -22,10 +22,14 @@ from rrmon.pose import PoseEstimator
 from rrmon.pose.backends import WarmingPose, load_pose
 from rrmon.report import build_report
 from rrmon.roi import FixedRoi, fixed_roi_box
-from rrmon.sources import Source, is_ros2, open_source
+from rrmon.sources import Source, is_ros2, is_stream, open_source
 from rrmon.sources.file import prefetch
 from rrmon.timing import StageTimer
 from rrmon.window import WindowResult
+
+# analysis of a camera or stream ends when it does: a dead server is given up after the
+# back-off's first two attempts (0.5 s, 1 s); ``monitor`` keeps reconnecting
+ANALYZE_RETRIES = 2
 
 
 @dataclass
@@ -69,14 +73,18 @@ def open_inputs(
     options: Mapping[str, Any],
     stack: ExitStack,
     ros2_options: Mapping[str, Any] | None = None,
+    stream_options: Mapping[str, Any] | None = None,
 ) -> dict[Modality, Source]:
     """Open every input once; each is closed when ``stack`` closes.
 
-    ``ros2_options`` (transport, QoS) apply to the ``ros2:`` inputs only.
+    ``ros2_options`` (transport, QoS) apply to the ``ros2:`` inputs only,
+    ``stream_options`` (retries) to cameras and network streams only.
     """
     sources: dict[Modality, Source] = {}
     for modality, spec in inputs.items():
         opts = {**options, **ros2_options} if ros2_options and is_ros2(spec) else options
+        if stream_options and is_stream(spec):
+            opts = {**stream_options, **opts}
         src = open_source(spec, **opts)
         close = getattr(src, "close", None)
         if close is not None:
@@ -112,7 +120,9 @@ def analyze(
     profile = load_request_profile(req)
     warming = WarmingPose(profile.pose) if req.roi is None else None
     with ExitStack() as stack:
-        sources = open_inputs(req.inputs, req.source_options, stack)
+        sources = open_inputs(
+            req.inputs, req.source_options, stack, stream_options={"retries": ANALYZE_RETRIES}
+        )
         choice = choose_modality(sources, req.modality, profile)
         source = sources[choice.modality]
         engine = build_engine(profile, choice.modality, req.roi, timer, pose=warming)

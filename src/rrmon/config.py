@@ -157,6 +157,18 @@ class WindowConfig(_Strict):
     nfft: int = Field(default=2048, ge=64, le=1 << 16)
     max_gap_s: float = Field(default=1.0, gt=0.0, le=60.0)
     min_fps: float = Field(default=5.0, gt=0.0, le=1000.0)
+    max_fps: float = Field(
+        default=120.0,
+        ge=10.0,
+        le=1000.0,
+        description="samples closer than 1/max_fps are left out; bounds buffers and grids",
+    )
+
+    @model_validator(mode="after")
+    def _rates(self) -> WindowConfig:
+        if self.min_fps > self.max_fps:
+            raise ValueError("min_fps must not exceed max_fps")
+        return self
 
 
 class SqiConfig(_Strict):

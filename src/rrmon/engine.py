@@ -12,7 +12,10 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
-baseline). Results go to the caller (``push`` returns them); who keeps them is the
+baseline). The bounds hold whatever the timestamps say: a sample closer than
+``1/window.max_fps`` to the one before is left out (timestamps 10 µs apart fill no
+buffer), and a jump forward by hours yields at most ``MAX_HOLE_WINDOWS`` empty windows.
+Results go to the caller (``push`` returns them); who keeps them is the
 caller's choice (``run`` logs them all in a ``WindowLog``).
 """
 
@@ -45,6 +48,7 @@ from rrmon.window import (
 log = logging.getLogger(__name__)
 
 _DT_SAMPLES = 32  # recent samples whose median interval is the frame interval
+MAX_HOLE_WINDOWS = 120  # windows reported inside one forward jump of the timestamps, at most
 
 
 class Clock:
@@ -84,14 +88,19 @@ class Clock:
 class Series:
     """One subject's bounded sample buffer and what its next window needs from the past."""
 
+    min_dt: float = 0.0  # samples closer than this to the previous one are left out
     t: list[float] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
     history: WindowHistory = field(default_factory=WindowHistory)
     analysed: int = 0  # windows analysed so far (the first keeps its whole trace)
 
-    def add(self, t: float, row: np.ndarray) -> None:
+    def add(self, t: float, row: np.ndarray) -> bool:
+        """Keep the sample unless it follows the previous one within ``min_dt``."""
+        if self.t and t - self.t[-1] < self.min_dt:
+            return False
         self.t.append(t)
         self.x.append(row)
+        return True
 
     def trim(self, keep_from: float) -> None:
         """Drop the samples before ``keep_from`` (no later window needs them)."""
@@ -136,6 +145,7 @@ class Engine:
         self._series: dict[int, Series] = {}  # by id() of each tracked subject
         self._dt: deque[float] = deque(maxlen=_DT_SAMPLES)  # recent sample times
         self._next_window = 0
+        self._min_dt = 0.999 / profile.window.max_fps  # every other frame of 2 × max_fps
         self.on_sample: Callable[[float, np.ndarray], None] | None = None  # taps every row
 
     @property
@@ -172,7 +182,9 @@ class Engine:
                     self.frames_dropped += subject is primary
                     self._warn("frames whose chest blocks held only non-finite pixels dropped")
                     continue
-                self._series.setdefault(id(subject), Series()).add(t, row)
+                series = self._series.setdefault(id(subject), Series(self._min_dt))
+                if not series.add(t, row):
+                    continue
                 if subject is primary:
                     self._dt.append(t)
                     if self.on_sample is not None:
@@ -226,6 +238,7 @@ class Engine:
 
     def _due_windows(self, t: float) -> list[WindowResult]:
         out = []
+        self._skip_hole(t)
         while self.t0 is not None:
             start, end = self._window_bounds(self._next_window)
             if t + 1e-9 < end:
@@ -241,6 +254,25 @@ class Engine:
             for series in self._series.values():
                 series.trim(keep_from)
         return out
+
+    def _skip_hole(self, t: float) -> None:
+        """Pass over all but ``MAX_HOLE_WINDOWS`` of the windows a jump of time leaves due.
+
+        Windows that lie inside a hole of the timestamps have no samples; a jump forward
+        by a day would otherwise make thousands of them, one per ``step_s``.
+        """
+        if self.t0 is None:
+            return
+        w = self.profile.window
+        due = math.floor((t + 1e-9 - self.t0 - w.window_s) / w.step_s) + 1
+        if due - self._next_window <= MAX_HOLE_WINDOWS:
+            return
+        skipped = due - MAX_HOLE_WINDOWS - self._next_window
+        self._next_window += skipped
+        self._warn(
+            f"timestamps jump forward to t={t:.1f} s: {skipped} windows with no samples "
+            "left out of the report"
+        )
 
     def _analyse(self, subject: Subject, k: int, start: float, end: float) -> WindowResult | None:
         """Window ``k`` of one subject; None for a person who appeared after it began."""

@@ -255,3 +255,23 @@ class YuvFrame:
     def brightness(self) -> float:
         gain, offset = self._luma_scale()
         return float(np.clip((self.y.mean() - offset) * gain, 0.0, 255.0))
+
+
+def rotated(frame: Frame, turns: int) -> Frame:
+    """``frame`` turned ``turns`` quarter turns counter-clockwise (``np.rot90``'s sense).
+
+    A container's display matrix asks for this (a phone video recorded upright); the
+    planes are copied into C order, as the block-mean gathers read them by row stride.
+    """
+    turns %= 4
+    if turns == 0:
+        return frame
+
+    def turn(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.rot90(a, turns))
+
+    if isinstance(frame, YuvFrame):
+        return YuvFrame(frame.t, turn(frame.y), turn(frame.u), turn(frame.v), frame.full_range)
+    if isinstance(frame, ArrayFrame):
+        return ArrayFrame(frame.t, turn(frame.image))
+    raise TypeError(f"cannot rotate a {type(frame).__name__}")

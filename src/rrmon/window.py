@@ -58,6 +58,7 @@ class WindowMethod:
     step_s: float
     history_s: float
     min_fps: float
+    max_fps: float
     max_gap_s: float
     band_bpm: tuple[float, float]
     filter_order: int
@@ -95,6 +96,7 @@ class WindowMethod:
             step_s=w.step_s,
             history_s=w.history_s,
             min_fps=w.min_fps,
+            max_fps=w.max_fps,
             max_gap_s=w.max_gap_s,
             band_bpm=tuple(s.band_bpm),
             filter_order=s.filter_order,
@@ -294,6 +296,8 @@ def analyse_window(
     seg = (t >= start - method.history_s - _EPS) & (t <= end + _EPS)
     ts = t[seg]
     t_first = end - (ts[-1] - ts[0])
+    # the grid's rate is bounded whatever the timestamps claim (the band ends near 1 Hz)
+    fps = min(fps, method.max_fps)
     grid_t, xu = resample_uniform(ts, x[seg], fps, t_first, end)
     n_win = int(round(method.window_s * fps)) + 1
     filt = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]

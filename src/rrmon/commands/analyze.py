@@ -125,6 +125,12 @@ def analyze_command(
     thermal: str = typer.Option(None, help="Thermal camera recording."),
     lowlight: str = typer.Option(None, help="Low-light camera recording."),
     topic: str = typer.Option(None, help="Image topic, for ROS 2 bag inputs."),
+    fps: float = typer.Option(
+        None,
+        min=0.5,
+        max=1000.0,
+        help="The camera's frame rate: time the frames index/fps (raw .h264, bad timestamps).",
+    ),
     no_blur: bool = typer.Option(False, "--no-blur", help="Do not blur faces in images."),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
@@ -151,7 +157,7 @@ def analyze_command(
         pose_model=pose_model,
         device=device,
         roi=parse_roi(roi),
-        source_options={"topic": topic},
+        source_options={"topic": topic, "fps": fps},
     )
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry},

@@ -11,6 +11,7 @@ SOURCE                                    source
 ========================================  =========================================
 ``video.mp4``                             ``FileSource`` (PyAV, container PTS)
 ``camera:0``, ``/dev/video0``             ``CameraSource`` (OpenCV/V4L2, wall clock)
+``http(s)://…/video.mp4``                 ``FileSource`` (a file on a server, to its end)
 ``rtsp://…``, ``http(s)://…``             ``CameraSource`` (OpenCV/FFmpeg, stream clock)
 ``run.mcap``, ``run.db3``, bag folder     ``BagSource`` (rosbags, ``header.stamp``)
 ``run.mcap:/camera/image``                the same with the topic in the SOURCE
@@ -80,6 +81,15 @@ def is_ros2(spec: str | Path) -> bool:
     return str(spec).startswith("ros2:")
 
 
+def is_stream(spec: str | Path) -> bool:
+    """Whether SOURCE is a camera or a network stream (not a file, even on a server)."""
+    from rrmon.sources.file import is_file_url
+
+    text = str(spec)
+    scheme = text.split("://", 1)[0].lower() if "://" in text else ""
+    return bool(_CAMERA.match(text)) or (scheme in URL_SCHEMES and not is_file_url(text))
+
+
 def _is_bag(path: Path) -> bool:
     return path.suffix in BAG_SUFFIXES or (path.is_dir() and (path / "metadata.yaml").is_file())
 
@@ -102,7 +112,8 @@ def open_source(spec: str | Path, **options: Any) -> Source:
     """Open SOURCE in any of the forms of the module docstring.
 
     ``options`` (None values are ignored): ``topic`` for bags; ``width``, ``height``,
-    ``fps`` for cameras; ``clock`` ("wall" or "stream"), ``retries`` and ``stall_s`` for
+    ``fps`` for cameras (the mode to request); ``fps`` for files (the rate the frames are
+    timed at, ``--fps``); ``clock`` ("wall" or "stream"), ``retries`` and ``stall_s`` for
     cameras and streams; ``stall_s``, ``ros2_transport`` ("auto", "rclpy", "dds") and
     ``ros2_qos`` ("sensor_data", "reliable") for ``ros2:``. An option that does not fit
     the SOURCE is a ``UsageError``.
@@ -120,6 +131,11 @@ def open_source(spec: str | Path, **options: Any) -> Source:
             stall_s=opts.get("stall_s", 5.0),
             qos=opts.get("ros2_qos", "sensor_data"),
         )
+    from rrmon.sources.file import FileSource, is_file_url
+
+    if is_file_url(text):
+        _check(text, "a video file", opts, ("fps",))
+        return FileSource(text, fps=opts.get("fps"))
     if _CAMERA.match(text) or scheme in URL_SCHEMES:
         from rrmon.sources.camera import CameraSource
 
@@ -136,7 +152,5 @@ def open_source(spec: str | Path, **options: Any) -> Source:
         if topic and opts.get("topic") not in (None, topic):
             raise UsageError(f"{text}: the SOURCE names topic {topic}, --topic {opts['topic']}")
         return BagSource(path, topic=opts.get("topic", topic))
-    from rrmon.sources.file import FileSource
-
-    _check(text, "a video file", opts, ())
-    return FileSource(text)
+    _check(text, "a video file", opts, ("fps",))
+    return FileSource(text, fps=opts.get("fps"))

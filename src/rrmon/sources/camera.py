@@ -8,7 +8,10 @@ Frame times come from the wall clock at capture (``clock="wall"``, the default f
 devices, so several cameras share one time axis), from the stream's own timestamps
 (``clock="stream"``, the default for RTSP, RTMP and SRT, whose packets carry them), or
 from the arrival of each frame (``clock="arrival"``: ``time.monotonic``, anchored to the
-wall clock once). Arrival is the default for HTTP(S) streams and for MJPEG on any other
+wall clock once). Wall and arrival times are read as frames come in, so both pass
+through ``rrmon.sources.arrival.ArrivalClock``: frames that arrive in a burst get the
+stream's real rate, measured over seconds, never a time later than their arrival.
+Arrival is the default for HTTP(S) streams and for MJPEG on any other
 transport: MJPEG over HTTP carries no timestamps at all, and OpenCV's position counter
 then simply assumes 25 fps, which turned a 10 BPM subject on a 10 fps stream into 25 BPM
 (issue 17). A stream clock restarts when the stream is reopened; the source re-bases it
@@ -41,6 +44,7 @@ import numpy as np
 from rrmon.errors import InputError, UsageError
 from rrmon.frames import ArrayFrame, Frame
 from rrmon.sources import EventHandler, EventKind, SourceEvent
+from rrmon.sources.arrival import ArrivalClock
 
 log = logging.getLogger(__name__)
 
@@ -163,6 +167,7 @@ class CameraSource:
         self._arrived: float | None = None  # monotonic time of the previous frame
         self._n_intervals, self._sum_dt = 0, 0.0
         self._rate_checked = False
+        self._smooth = ArrivalClock()
         self._pending: list[Frame] = []
         self._t_last: float | None = None
         self._offset = 0.0  # stream clock → continuous session clock
@@ -215,14 +220,20 @@ class CameraSource:
         now = time.monotonic()
         self._measure(now)
         if self.clock == "wall":
-            return time.time()
+            return self._smoothed(now) + (time.time() - now)
         if self.clock == "arrival":
-            return now + _ARRIVAL_ORIGIN
+            return self._smoothed(now) + _ARRIVAL_ORIGIN
         t = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
         if self._rebase and self._t_last is not None and self._lost_wall is not None:
             self._offset = self._t_last + (time.monotonic() - self._lost_wall) - t
         self._rebase = False
         return t + self._offset
+
+    def _smoothed(self, now: float) -> float:
+        """``now`` through the burst-smoothing clock, which starts afresh after an outage."""
+        if self._lost_wall is not None:
+            self._smooth.reset()
+        return self._smooth(now)
 
     def _read(self) -> Frame | None:
         if self._cap is None:

@@ -9,8 +9,24 @@ middle of a file) is skipped and counted (``extra["packets_skipped"]``, in the r
 with a warning), and decoding goes on with the next one. The hole it leaves in the frame
 times is a timestamp gap like any other, so the engine rejects the windows spanning it
 (``frame_gap``). A file whose container cannot be read further (cut short) ends there.
-Only regular files are opened, and still images (PNG, JPEG …) are not taken for a
-one-frame video.
+Only regular files (and ``http(s)://`` URLs of files, see ``is_file_url``) are opened,
+and still images (PNG, JPEG …) are not taken for a one-frame video.
+
+Frames reach the engine upright: the container's display matrix (a phone held upright
+records landscape frames and a 90° rotation) is applied to every frame.
+
+Timestamps are trusted only where they can be (issue 24):
+
+* a raw elementary stream (``.h264``, ``.hevc``, ``.mjpeg`` …) carries no frame times,
+  only FFmpeg's assumption of 25 fps, so it is refused unless ``fps`` (``--fps``) states
+  the camera's rate;
+* frames whose timestamps come in bursts (a recording of a bursty network stream:
+  frames 10 µs apart, then a pause) are re-timed at their rate over seconds
+  (``rrmon.sources.arrival.ArrivalClock``);
+* timestamps that put frames closer than a camera can (more than ``FPS_RANGE[1]`` fps
+  over ``MIN_FIT_FRAMES`` frames) are refused, again unless ``fps`` is given.
+
+With ``fps`` the frames are timed ``index / fps`` and the file's own times are ignored.
 """
 
 from __future__ import annotations
@@ -26,13 +42,32 @@ from typing import Any
 import av
 import numpy as np
 
-from rrmon.errors import InputError
-from rrmon.frames import ArrayFrame, Frame, YuvFrame
+from rrmon.errors import InputError, UsageError
+from rrmon.frames import ArrayFrame, Frame, YuvFrame, rotated
+from rrmon.sources.arrival import MIN_FIT_FRAMES, ArrivalClock
 from rrmon.workers import start_worker
 
 log = logging.getLogger(__name__)
 
 FPS_RANGE = (0.5, 1000.0)  # frame rates a camera file can plausibly claim
+OPEN_TIMEOUT_S = 10.0  # a URL's server must answer within this
+FILE_URL_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv", ".webm", ".avi", ".ts", ".mts", ".flv")
+# demuxers of elementary streams: their frames have no times but FFmpeg's 25 fps
+RAW_FORMATS = ("h264", "hevc", "vvc", "m4v", "mpegvideo", "cavsvideo", "vc1", "mjpeg")
+RAW_FORMATS += ("avs2", "avs3", "rawvideo", "image2")  # image2: a numbered image sequence
+
+
+def is_file_url(spec: str) -> bool:
+    """Whether ``spec`` is an ``http(s)://`` URL of a video file (by its path's suffix).
+
+    Such a URL is read as a file, with its own timestamps, to its end; any other HTTP
+    URL is a live stream (``rrmon.sources.camera``).
+    """
+    head, sep, rest = spec.partition("://")
+    if not sep or head.lower() not in ("http", "https"):
+        return False
+    path = rest.split("?", 1)[0].split("#", 1)[0]
+    return "/" in path and path.lower().endswith(FILE_URL_SUFFIXES)
 
 
 def _plane(plane: av.video.plane.VideoPlane, height: int, width: int) -> np.ndarray:
@@ -41,7 +76,17 @@ def _plane(plane: av.video.plane.VideoPlane, height: int, width: int) -> np.ndar
 
 
 def to_frame(frame: av.VideoFrame, t: float) -> Frame:
-    """Wrap a decoded PyAV frame without converting more than needed."""
+    """Wrap a decoded PyAV frame upright, without converting more than needed.
+
+    The display matrix's rotation (``frame.rotation``, degrees counter-clockwise) is
+    applied in quarter turns; a phone's portrait video comes out portrait.
+    """
+    wrapped = _wrap(frame, t)
+    turns = round(frame.rotation / 90.0) % 4
+    return rotated(wrapped, turns) if turns else wrapped
+
+
+def _wrap(frame: av.VideoFrame, t: float) -> Frame:
     name = frame.format.name
     if name in ("yuv420p", "yuvj420p"):
         h, w = frame.height, frame.width
@@ -61,56 +106,50 @@ def to_frame(frame: av.VideoFrame, t: float) -> Frame:
 
 
 class FileSource:
-    """A video file opened for one pass of decoding; iterate to get ``Frame`` objects."""
+    """A video file opened for one pass of decoding; iterate to get ``Frame`` objects.
 
-    def __init__(self, path: str | Path, threads: bool = True) -> None:
-        self.path = Path(path)
+    ``fps`` (``--fps``) states the camera's frame rate: frames are then timed
+    ``index / fps`` whatever the file says (see the module docstring).
+    """
+
+    def __init__(self, path: str | Path, threads: bool = True, fps: float | None = None) -> None:
         self.name = str(path)
+        self.path = Path(path)
+        self.fps = fps
         self.warnings: list[str] = []
         self.extra: dict[str, Any] = {"packets_skipped": 0}
-        if not self.path.exists():
-            raise InputError(f"{self.path}: no such file")
-        if self.path.is_dir():
-            raise InputError(f"{self.path}: is a folder, not a video file")
-        mode = self.path.stat().st_mode
-        if not stat.S_ISREG(mode):
-            from rrmon.destinations import file_kind
-
-            raise InputError(f"{self.path}: {file_kind(mode)}, not a regular file")
-        if self.path.stat().st_size == 0:
-            raise InputError(f"{self.path}: the file is empty")
+        if fps is not None and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            raise UsageError(f"--fps {fps:g}: expected {FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}")
+        url = is_file_url(self.name)
+        if not url:
+            self._check_path()
         try:
-            self._container = av.open(str(self.path))
+            options = {"timeout": (OPEN_TIMEOUT_S, OPEN_TIMEOUT_S)} if url else {}
+            self._container = av.open(self.name if url else str(self.path), **options)
         except (av.error.FFmpegError, OSError, ValueError) as exc:
-            raise InputError(f"{self.path}: not a readable video ({_short(exc)})") from None
+            raise InputError(f"{self.name}: not a readable video ({_short(exc)})") from None
         if not self._container.streams.video:
             self._container.close()
-            raise InputError(f"{self.path}: the file has no video stream")
-        fmt = self._container.format.name
-        if fmt == "image2" or fmt.endswith("_pipe"):  # FFmpeg's demuxers for single images
-            codec = self._container.streams.video[0].codec_context.name
-            self._container.close()
-            raise InputError(
-                f"{self.path}: a still image ({codec.upper()}), not a video; rrmon needs a "
-                "recording of at least one 15 s window"
-            )
+            raise InputError(f"{self.name}: the file has no video stream")
         self._stream = self._container.streams.video[0]
-        if threads:
-            self._stream.thread_type = "AUTO"
+        fmt = self._container.format.name
         ctx = self._stream.codec_context
         if ctx is None or not ctx.name:
             self._container.close()
-            raise InputError(f"{self.path}: unsupported video codec")
-        rate = self._stream.average_rate or self._stream.guessed_rate
-        fps = float(rate) if rate else 0.0
-        if fps and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
-            # time base or rate fields are damaged: every timestamp would be wrong too
+            raise InputError(f"{self.name}: unsupported video codec")
+        if (fmt == "image2" or fmt.endswith("_pipe")) and self._still():
             self._container.close()
             raise InputError(
-                f"{self.path}: implausible frame rate in the file ({fps:.4g} fps, expected "
-                f"{FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}); its timestamps cannot be trusted"
+                f"{self.name}: a still image ({ctx.name.upper()}), not a video; rrmon needs a "
+                "recording of at least one 15 s window"
             )
-        self.nominal_fps = fps or None
+        if threads:
+            self._stream.thread_type = "AUTO"
+        rate = self._stream.average_rate or self._stream.guessed_rate
+        claimed = float(rate) if rate else 0.0
+        if fps is None:
+            self._check_clock(fmt, ctx.name, claimed)
+        self.nominal_fps = fps or claimed or None
         self.width, self.height = ctx.width, ctx.height
         dur = None
         if self._stream.duration and self._stream.time_base:
@@ -118,10 +157,56 @@ class FileSource:
         elif self._container.duration:
             dur = self._container.duration / 1_000_000
         self.duration_s = dur if dur and dur > 0 else None
+        self._counted = bool(self._stream.frames)  # the container counts its frames
         frames = self._stream.frames
         if not frames and self.duration_s and self.nominal_fps:
             frames = int(round(self.duration_s * self.nominal_fps))
         self.expected_frames = frames or None
+
+    def _check_path(self) -> None:
+        if not self.path.exists():
+            raise InputError(f"{self.name}: no such file")
+        if self.path.is_dir():
+            raise InputError(f"{self.name}: is a folder, not a video file")
+        mode = self.path.stat().st_mode
+        if not stat.S_ISREG(mode):
+            from rrmon.destinations import file_kind
+
+            raise InputError(f"{self.name}: {file_kind(mode)}, not a regular file")
+        if self.path.stat().st_size == 0:
+            raise InputError(f"{self.name}: the file is empty")
+
+    def _still(self) -> bool:
+        """Whether an image demuxer's input holds one picture (not a stream of them)."""
+        with av.open(str(self.path)) as probe:
+            frames = probe.decode(video=0)
+            try:
+                for _ in range(2):
+                    next(frames)
+            except (StopIteration, av.error.FFmpegError):
+                return True
+        return False
+
+    def _check_clock(self, fmt: str, codec: str, claimed: float) -> None:
+        """Refuse a file whose frame times cannot be trusted (the module docstring)."""
+        hint = "; give the camera's frame rate with --fps"
+        if fmt in RAW_FORMATS or fmt.endswith("_pipe"):
+            declared = self._stream.guessed_rate
+            self._container.close()
+            says = ""
+            if declared and FPS_RANGE[0] <= float(declared) <= FPS_RANGE[1]:
+                says = f"; the stream declares {float(declared):g} fps"
+            raise InputError(
+                f"{self.name}: a raw {codec.upper()} stream, whose frames carry no times "
+                f"(FFmpeg would assume 25 fps){says}{hint}"
+            )
+        if claimed and not FPS_RANGE[0] <= claimed <= FPS_RANGE[1]:
+            # time base or rate fields are damaged: every timestamp would be wrong too
+            self._container.close()
+            raise InputError(
+                f"{self.name}: implausible frame rate in the file ({claimed:.4g} fps, expected "
+                f"{FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}); its timestamps cannot be trusted{hint}"
+            )
 
     def _decoded(self) -> Iterator[av.VideoFrame]:
         """Frames of the video stream, packet by packet, skipping undecodable packets.
@@ -149,26 +234,32 @@ class FileSource:
             times = [t for t in skipped if t is not None]
             where = f" between t={min(times):.1f} and {max(times):.1f} s" if times else ""
             self._warn_once(
-                f"{self.path}: {len(skipped)} undecodable packets skipped{where}; windows "
+                f"{self.name}: {len(skipped)} undecodable packets skipped{where}; windows "
                 "spanning the gap are rejected (frame_gap)"
             )
 
     def __iter__(self) -> Iterator[Frame]:
         index = 0
         fallback_dt = 1.0 / (self.nominal_fps or 30.0)
-        t_last, stopped = None, False
+        t_first = t_last = None
+        stopped = False
+        timing = _Timing(self.name, self._warn_once)
         try:
             for frame in self._decoded():
-                t = frame.time
-                if t is None:
+                if self.fps is not None:
+                    t = index / self.fps
+                elif frame.time is None:
                     t = index * fallback_dt
                     self._warn_once(
-                        f"{self.path}: frames without timestamps; assuming {1 / fallback_dt:g} fps"
+                        f"{self.name}: frames without timestamps; assuming {1 / fallback_dt:g} fps"
                     )
-                yield to_frame(frame, float(t))
+                else:
+                    t = timing(float(frame.time))
+                yield to_frame(frame, t)
                 index, t_last = index + 1, t
+                t_first = t if t_first is None else t_first
         except (av.error.FFmpegError, EOFError, OSError) as exc:
-            msg = f"{self.path}: decoding stopped after {index} frames ({_short(exc)})"
+            msg = f"{self.name}: decoding stopped after {index} frames ({_short(exc)})"
             if index == 0:
                 raise InputError(msg) from None
             stopped = True
@@ -179,14 +270,25 @@ class FileSource:
         if index == 0:
             skipped = self.extra["packets_skipped"]
             why = f" ({skipped} packets could not be decoded)" if skipped else ""
-            raise InputError(f"{self.path}: no decodable video frames{why}")
-        expected = self.expected_frames
-        read = index + self.extra["packets_skipped"]  # a skipped packet is not a cut
-        if expected and read < expected - max(2, 0.02 * expected) and not stopped:
-            # FFmpeg stops quietly at a cut; the header still counts the missing frames
+            raise InputError(f"{self.name}: no decodable video frames{why}")
+        if not stopped and t_first is not None and t_last is not None:
+            self._check_end(index, t_last - t_first + fallback_dt)
+
+    def _check_end(self, read: int, seconds: float) -> None:
+        """Warn of a file cut short (it ends before its stated duration), or of frames
+        missing inside it (fewer frames than it counts, to its end)."""
+        expected, dur = self.expected_frames, self.duration_s
+        got = read + self.extra["packets_skipped"]  # a skipped packet is not a cut
+        if dur and seconds < dur - max(1.0, 0.02 * dur):
+            # FFmpeg stops quietly at a cut; the header still states the whole duration
             self._warn_once(
-                f"{self.path}: the file ends after {index} of {expected} frames "
-                f"({t_last:.1f} s), it looks truncated; results use the frames that were readable"
+                f"{self.name}: the file ends at {seconds:.1f} s of its {dur:.1f} s "
+                f"({read} frames), it looks truncated; results use the frames that were readable"
+            )
+        elif self._counted and expected and got < expected - max(2, 0.02 * expected):
+            self._warn_once(
+                f"{self.name}: {read} of the {expected} frames the file counts were decoded; "
+                "the rest are missing inside it (windows spanning a gap are rejected: frame_gap)"
             )
 
     def _warn_once(self, message: str) -> None:
@@ -197,12 +299,53 @@ class FileSource:
     def first_frame(self, index: int) -> Frame:
         """Decode up to frame ``index`` (or the last one) in a separate pass."""
         last = None
-        for i, frame in enumerate(FileSource(self.path, threads=False)):
+        for i, frame in enumerate(FileSource(self.name, threads=False, fps=self.fps)):
             last = frame
             if i >= index:
                 break
         assert last is not None
         return last
+
+
+class _Timing:
+    """A file's frame times as they come, re-timed once they are seen to come in bursts.
+
+    Intervals shorter than a camera's (``1 / FPS_RANGE[1]``, or repeats) mark a burst;
+    from the first one on, times go through an ``ArrivalClock`` fed with the file's own
+    times, and a rate over ``MIN_FIT_FRAMES`` frames beyond ``FPS_RANGE[1]`` is refused.
+    """
+
+    def __init__(self, name: str, warn: Any) -> None:
+        self.name, self.warn = name, warn
+        self.clock = ArrivalClock()
+        self.bursty = False
+        self.n = 0
+        self.t_first: float | None = None
+        self.t_prev: float | None = None
+
+    def __call__(self, t: float) -> float:
+        self.n += 1
+        if self.t_first is None:
+            self.t_first = t
+        if self.t_prev is not None and t - self.t_prev < 0.9 / FPS_RANGE[1]:
+            self.bursty = True
+        self.t_prev = t
+        smooth = self.clock(t)
+        if not self.bursty:
+            return t
+        span = t - self.t_first
+        if self.n >= MIN_FIT_FRAMES and (span <= 0 or (self.n - 1) / span > FPS_RANGE[1]):
+            raise InputError(
+                f"{self.name}: its timestamps put {self.n} frames within {1000 * span:.1f} ms, "
+                f"closer than any camera records (over {FPS_RANGE[1]:g} fps); give the "
+                "camera's frame rate with --fps"
+            )
+        if self.clock.rate:
+            self.warn(
+                f"{self.name}: frames come in bursts (under {1000 / FPS_RANGE[1]:g} ms apart); "
+                "they are timed at their rate over seconds"
+            )
+        return smooth
 
 
 def _short(exc: BaseException) -> str:
