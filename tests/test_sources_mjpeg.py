@@ -15,7 +15,7 @@ import http.server
 import json
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import cv2
@@ -30,10 +30,15 @@ DURATION_S = 24.0  # the 30 discarded frames, then two 15 s windows 5 s apart
 
 
 class MjpegServer:
-    """Serves ``/stream.mjpg`` once, paced at ``FPS``; later requests get 404."""
+    """Serves ``/stream.mjpg`` once, paced at ``FPS``; later requests get 404.
 
-    def __init__(self, jpegs: list[bytes]) -> None:
+    ``send_at(k)`` is when frame ``k`` is sent, in seconds from the request (a bursty
+    server sends several at once).
+    """
+
+    def __init__(self, jpegs: list[bytes], send_at: Callable[[int], float] | None = None) -> None:
         self.jpegs = jpegs
+        self.send_at = send_at or (lambda k: k / FPS)
         self.done = threading.Event()
         self.requests = 0
         server = self
@@ -50,7 +55,7 @@ class MjpegServer:
                 t0 = time.monotonic()
                 try:
                     for k, jpg in enumerate(server.jpegs):
-                        delay = t0 + k / FPS - time.monotonic()
+                        delay = t0 + server.send_at(k) - time.monotonic()
                         if delay > 0:
                             time.sleep(delay)
                         head = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpg)}"
