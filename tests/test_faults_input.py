@@ -286,3 +286,98 @@ def test_a_fifo_and_a_device_are_named_for_what_they_are(tmp_path, monkeypatch, 
         assert code == EXIT_INPUT, err
         assert_one_line_error(err, path, words, "not a regular file")
         assert "empty" not in err
+
+
+# ------------------------------------------------ issue 24: what a file's clock can say
+
+
+def _write_timed(path: Path, pts: list[int], time_base: Fraction, **kw) -> Path:
+    """The breathing scene (``rr_bpm``, 10 fps content) with the given PTS and stream rate."""
+    rate, fmt = kw.pop("rate", 10), kw.pop("fmt", None)
+    with av.open(str(path), "w", format=fmt) as out:
+        stream = out.add_stream("libx264", rate=rate)
+        stream.height, stream.width = 96, 128
+        stream.pix_fmt = "yuv420p"
+        stream.options = {"qp": "0", "preset": "ultrafast"}
+        stream.codec_context.time_base = time_base
+        for k, (_t, img) in enumerate(breathing_frames(len(pts) / 10, **kw)):
+            frame = av.VideoFrame.from_ndarray(img, format="rgb24")
+            frame.pts, frame.time_base = pts[k], time_base
+            out.mux(stream.encode(frame))
+        out.mux(stream.encode())
+    return path
+
+
+MS = Fraction(1, 1000)
+
+
+def test_a_raw_h264_stream_gives_no_rate_without_fps(tmp_path, monkeypatch, capsys) -> None:
+    """A 10 fps camera's raw H.264: FFmpeg assumed 25 fps and 12 BPM read as 30 (item 13)."""
+    path = _write_timed(
+        tmp_path / "cam.h264", list(range(400)), Fraction(1, 10), fmt="h264", rr_bpm=12.0
+    )
+    code, _out, err = run_main(monkeypatch, capsys, "analyze", str(path), "--roi", ROI, "-q")
+    assert code == EXIT_INPUT, err
+    assert_one_line_error(err, path, "raw H264 stream", "no times", "--fps")
+    assert "declares 10 fps" in err  # the encoder's word, offered, not used
+    report, _run = analyze(
+        Request({Modality.RGB: str(path)}, roi=parse_roi(ROI), source_options={"fps": 10.0})
+    )
+    assert report["fps"] == pytest.approx(10.0)
+    assert report["rr_bpm"] == pytest.approx(12.0, abs=0.5)
+
+
+def test_a_400_frame_mjpeg_file_is_a_stream_not_a_still_image(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    import cv2
+
+    path = tmp_path / "cam.mjpeg"
+    with path.open("wb") as fh:
+        for _t, img in breathing_frames(40.0, rr_bpm=12.0):
+            fh.write(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes())
+    code, _out, err = run_main(monkeypatch, capsys, "analyze", str(path), "--roi", ROI, "-q")
+    assert code == EXIT_INPUT, err
+    assert_one_line_error(err, path, "raw MJPEG stream", "--fps")
+    assert "still image" not in err
+    report, _run = analyze(
+        Request({Modality.RGB: str(path)}, roi=parse_roi(ROI), source_options={"fps": 10.0})
+    )
+    assert report["rr_bpm"] == pytest.approx(12.0, abs=0.5)
+
+
+def test_fps_out_of_range_is_a_usage_error(media, monkeypatch, capsys) -> None:
+    code, _out, err = run_main(
+        monkeypatch, capsys, "analyze", str(media["mp4"]), "--roi", ROI, "--fps", "0"
+    )
+    assert code == 2, err
+    assert "--fps" in err and "range" in err
+
+
+@pytest.mark.parametrize(
+    ("name", "pts", "rate"),
+    [
+        ("gap20.mkv", [100 * k + (20_000 if k >= 200 else 0) for k in range(400)], 10),
+        ("claim1000.mkv", [100 * k for k in range(400)], 1000),
+    ],
+)
+def test_a_complete_file_is_not_called_truncated(name, pts, rate, tmp_path) -> None:
+    """A 20 s timestamp gap, or a stream rate of 1000 fps, is not a cut (low item)."""
+    path = _write_timed(tmp_path / name, pts, MS, rate=rate)
+    src = open_source(path)
+    assert sum(1 for _ in src) == 400
+    assert not any("truncated" in w for w in src.warnings), src.warnings
+
+
+@pytest.mark.parametrize("fmt", ["mpegts", "matroska"])
+def test_a_file_corrupted_mid_way_is_not_called_truncated(fmt, tmp_path) -> None:
+    ext = {"mpegts": "ts", "matroska": "mkv"}[fmt]
+    path = _write_timed(tmp_path / f"clip.{ext}", [100 * k for k in range(400)], MS, fmt=fmt)
+    data = bytearray(path.read_bytes())
+    n = len(data)
+    data[n // 2 : n // 2 + n // 10] = bytes(n // 10)  # a bad stretch the demuxer resyncs past
+    path.write_bytes(bytes(data))
+    src = open_source(path)
+    frames = [f.t for f in src]
+    assert len(frames) < 380 and frames[-1] > 39.0  # frames lost inside; the end is there
+    assert not any("truncated" in w for w in src.warnings), src.warnings

@@ -50,6 +50,7 @@ from rrmon.workers import start_worker
 log = logging.getLogger(__name__)
 
 FPS_RANGE = (0.5, 1000.0)  # frame rates a camera file can plausibly claim
+MAX_DEMUX_RETRIES = 100  # "try again" answers in a row before the file is taken as ended
 OPEN_TIMEOUT_S = 10.0  # a URL's server must answer within this
 FILE_URL_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv", ".webm", ".avi", ".ts", ".mts", ".flv")
 # demuxers of elementary streams: their frames have no times but FFmpeg's 25 fps
@@ -216,11 +217,21 @@ class FileSource:
         """
         skipped: list[float | None] = []  # the time of each packet skipped
         packets = self._container.demux(self._stream)
+        again = 0  # "try again" answers of the demuxer in a row
         while True:
             try:
                 packet = next(packets)
             except StopIteration:
                 break
+            except av.error.BlockingIOError:
+                # the MPEG-TS demuxer resynchronising past damage says "try again"; a
+                # fresh demuxing pass goes on from where it stands
+                again += 1
+                if again > MAX_DEMUX_RETRIES:
+                    raise
+                packets = self._container.demux(self._stream)
+                continue
+            again = 0
             try:
                 frames = packet.decode()
             except EOFError:  # the decoder is drained
@@ -279,6 +290,9 @@ class FileSource:
         missing inside it (fewer frames than it counts, to its end)."""
         expected, dur = self.expected_frames, self.duration_s
         got = read + self.extra["packets_skipped"]  # a skipped packet is not a cut
+        if self._counted and expected and self.nominal_fps:
+            # an AVI cut short loses its index: FFmpeg then states the duration it found
+            dur = max(dur or 0.0, expected / self.nominal_fps)
         if dur and seconds < dur - max(1.0, 0.02 * dur):
             # FFmpeg stops quietly at a cut; the header still states the whole duration
             self._warn_once(
