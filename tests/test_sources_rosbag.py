@@ -121,3 +121,15 @@ def test_bgr8_becomes_rgb() -> None:
 def test_unsupported_encoding_is_named() -> None:
     with pytest.raises(InputError, match="yuv422"):
         image_array(_Msg(b"\0" * 8, 2, 2, 4, "yuv422", False))
+
+
+def test_a_bag_stamped_in_bursts_is_retimed_at_its_rate(tmp_path: Path) -> None:
+    """A driver that stamps frames on arrival from a bursty link (issue 24): 5 at a time."""
+    frames = [
+        ((k // 5) * 0.5 + (k % 5) * 1e-5, img) for k, (_t, img) in enumerate(breathing_frames(40.0))
+    ]
+    bag = write_bag(tmp_path / "bursts", {"/cam": ("mono8", iter(frames))})
+    report, _ = analyze(Request({Modality.RGB: str(bag)}, roi=parse_roi(ROI)))
+    assert [w["fps"] for w in report["windows"]] == pytest.approx([10.0] * 5, rel=0.05)
+    assert report["rr_bpm"] == pytest.approx(15.0, abs=1.0)
+    assert any("bursts" in w for w in report["warnings"])

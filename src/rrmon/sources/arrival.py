@@ -18,14 +18,21 @@ come out as they arrived, less their jitter; a bursty one's come out evenly spac
 burst behind. An outage (no frame for ``reset_gap_s``) or a line that falls more than
 ``max_lag_s`` behind the arrivals starts the fit afresh, so a lost stretch stays a gap
 that the engine rejects (``frame_gap``) instead of being spliced over.
+
+``RecordedClock`` applies the same to a recording's own timestamps (a file or bag made
+from a bursty stream) once they show a burst, and refuses times no camera could have.
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
+from rrmon.errors import InputError
+
+FASTEST_FPS = 1000.0  # no camera whose frames rrmon analyses records faster
 SPAN_S = 8.0  # seconds of arrivals the rate is fitted over
 MIN_SPAN_S = 1.0  # ... and at least this much (or MIN_FIT_FRAMES frames) before it is used
 MIN_FIT_FRAMES = 64
@@ -100,3 +107,45 @@ class ArrivalClock:
             return arrival
         self.rate = 1.0 / slope
         return min(arrival, float(i[-1] * slope + np.min(a - slope * i)))
+
+
+class RecordedClock:
+    """A recording's frame times as they come, re-timed once they are seen to come in bursts.
+
+    Intervals shorter than a camera's (``1 / FASTEST_FPS``, or repeats) mark a burst;
+    from the first one on, times go through an ``ArrivalClock`` fed with the recording's
+    own times, and a rate over ``MIN_FIT_FRAMES`` frames beyond ``FASTEST_FPS`` is an
+    ``InputError`` (the times are not a camera's), ending with ``hint``. ``warn``
+    receives the notice that the times are re-timed.
+    """
+
+    def __init__(self, name: str, warn: Callable[[str], None], hint: str = "") -> None:
+        self.name, self.warn, self.hint = name, warn, hint
+        self.clock = ArrivalClock()
+        self.bursty = False
+        self.n = 0
+        self.t_first: float | None = None
+        self.t_prev: float | None = None
+
+    def __call__(self, t: float) -> float:
+        self.n += 1
+        if self.t_first is None:
+            self.t_first = t
+        if self.t_prev is not None and t - self.t_prev < 0.9 / FASTEST_FPS:
+            self.bursty = True
+        self.t_prev = t
+        smooth = self.clock(t)
+        if not self.bursty:
+            return t
+        span = t - self.t_first
+        if self.n >= MIN_FIT_FRAMES and (span <= 0 or (self.n - 1) / span > FASTEST_FPS):
+            raise InputError(
+                f"{self.name}: its timestamps put {self.n} frames within {1000 * span:.1f} ms, "
+                f"closer than any camera records (over {FASTEST_FPS:g} fps){self.hint}"
+            )
+        if self.clock.rate:
+            self.warn(
+                f"{self.name}: frames come in bursts (under {1000 / FASTEST_FPS:g} ms apart); "
+                "they are timed at their rate over seconds"
+            )
+        return smooth

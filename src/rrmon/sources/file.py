@@ -22,9 +22,9 @@ Timestamps are trusted only where they can be (issue 24):
   the camera's rate;
 * frames whose timestamps come in bursts (a recording of a bursty network stream:
   frames 10 µs apart, then a pause) are re-timed at their rate over seconds
-  (``rrmon.sources.arrival.ArrivalClock``);
+  (``rrmon.sources.arrival.RecordedClock``);
 * timestamps that put frames closer than a camera can (more than ``FPS_RANGE[1]`` fps
-  over ``MIN_FIT_FRAMES`` frames) are refused, again unless ``fps`` is given.
+  over 64 frames) are refused, again unless ``fps`` is given.
 
 With ``fps`` the frames are timed ``index / fps`` and the file's own times are ignored.
 """
@@ -44,12 +44,13 @@ import numpy as np
 
 from rrmon.errors import InputError, UsageError
 from rrmon.frames import ArrayFrame, Frame, YuvFrame, rotated
-from rrmon.sources.arrival import MIN_FIT_FRAMES, ArrivalClock
+from rrmon.sources.arrival import FASTEST_FPS, RecordedClock
 from rrmon.workers import start_worker
 
 log = logging.getLogger(__name__)
 
-FPS_RANGE = (0.5, 1000.0)  # frame rates a camera file can plausibly claim
+FPS_RANGE = (0.5, FASTEST_FPS)  # frame rates a camera file can plausibly claim
+FPS_HINT = "; give the camera's frame rate with --fps"
 MAX_DEMUX_RETRIES = 100  # "try again" answers in a row before the file is taken as ended
 OPEN_TIMEOUT_S = 10.0  # a URL's server must answer within this
 FILE_URL_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv", ".webm", ".avi", ".ts", ".mts", ".flv")
@@ -190,7 +191,6 @@ class FileSource:
 
     def _check_clock(self, fmt: str, codec: str, claimed: float) -> None:
         """Refuse a file whose frame times cannot be trusted (the module docstring)."""
-        hint = "; give the camera's frame rate with --fps"
         if fmt in RAW_FORMATS or fmt.endswith("_pipe"):
             declared = self._stream.guessed_rate
             self._container.close()
@@ -199,14 +199,14 @@ class FileSource:
                 says = f"; the stream declares {float(declared):g} fps"
             raise InputError(
                 f"{self.name}: a raw {codec.upper()} stream, whose frames carry no times "
-                f"(FFmpeg would assume 25 fps){says}{hint}"
+                f"(FFmpeg would assume 25 fps){says}{FPS_HINT}"
             )
         if claimed and not FPS_RANGE[0] <= claimed <= FPS_RANGE[1]:
             # time base or rate fields are damaged: every timestamp would be wrong too
             self._container.close()
             raise InputError(
                 f"{self.name}: implausible frame rate in the file ({claimed:.4g} fps, expected "
-                f"{FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}); its timestamps cannot be trusted{hint}"
+                f"{FPS_RANGE[0]:g}–{FPS_RANGE[1]:g}); its timestamps cannot be trusted{FPS_HINT}"
             )
 
     def _decoded(self) -> Iterator[av.VideoFrame]:
@@ -254,7 +254,7 @@ class FileSource:
         fallback_dt = 1.0 / (self.nominal_fps or 30.0)
         t_first = t_last = None
         stopped = False
-        timing = _Timing(self.name, self._warn_once)
+        timing = RecordedClock(self.name, self._warn_once, FPS_HINT)
         try:
             for frame in self._decoded():
                 if self.fps is not None:
@@ -319,47 +319,6 @@ class FileSource:
                 break
         assert last is not None
         return last
-
-
-class _Timing:
-    """A file's frame times as they come, re-timed once they are seen to come in bursts.
-
-    Intervals shorter than a camera's (``1 / FPS_RANGE[1]``, or repeats) mark a burst;
-    from the first one on, times go through an ``ArrivalClock`` fed with the file's own
-    times, and a rate over ``MIN_FIT_FRAMES`` frames beyond ``FPS_RANGE[1]`` is refused.
-    """
-
-    def __init__(self, name: str, warn: Any) -> None:
-        self.name, self.warn = name, warn
-        self.clock = ArrivalClock()
-        self.bursty = False
-        self.n = 0
-        self.t_first: float | None = None
-        self.t_prev: float | None = None
-
-    def __call__(self, t: float) -> float:
-        self.n += 1
-        if self.t_first is None:
-            self.t_first = t
-        if self.t_prev is not None and t - self.t_prev < 0.9 / FPS_RANGE[1]:
-            self.bursty = True
-        self.t_prev = t
-        smooth = self.clock(t)
-        if not self.bursty:
-            return t
-        span = t - self.t_first
-        if self.n >= MIN_FIT_FRAMES and (span <= 0 or (self.n - 1) / span > FPS_RANGE[1]):
-            raise InputError(
-                f"{self.name}: its timestamps put {self.n} frames within {1000 * span:.1f} ms, "
-                f"closer than any camera records (over {FPS_RANGE[1]:g} fps); give the "
-                "camera's frame rate with --fps"
-            )
-        if self.clock.rate:
-            self.warn(
-                f"{self.name}: frames come in bursts (under {1000 / FPS_RANGE[1]:g} ms apart); "
-                "they are timed at their rate over seconds"
-            )
-        return smooth
 
 
 def _short(exc: BaseException) -> str:

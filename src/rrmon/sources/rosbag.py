@@ -30,6 +30,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from rrmon.errors import InputError
 from rrmon.frames import ArrayFrame, Frame
+from rrmon.sources.arrival import RecordedClock
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -171,6 +172,7 @@ class BagSource:
 
     def __iter__(self) -> Iterator[Frame]:
         decoder = ImageDecoder(self.msgtype)
+        clock = RecordedClock(self.name, self._warn_once)  # receive times come in bursts
         with closing(self._reader()) as reader:
             conns = [c for c in reader.connections if c.topic == self.topic]
             for conn, recv_ns, raw in reader.messages(connections=conns):
@@ -179,7 +181,7 @@ class BagSource:
                 if t is None:
                     t = recv_ns * 1e-9
                     self._warn_once(f"{self.name}: header.stamp is zero; using receive times")
-                yield decoder.frame(msg, t)
+                yield decoder.frame(msg, clock(t))
 
     def first_frame(self, index: int) -> Frame:
         """Decode up to message ``index`` (or the last one) in a separate pass."""
