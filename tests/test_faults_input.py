@@ -381,3 +381,36 @@ def test_a_file_corrupted_mid_way_is_not_called_truncated(fmt, tmp_path) -> None
     frames = [f.t for f in src]
     assert len(frames) < 380 and frames[-1] > 39.0  # frames lost inside; the end is there
     assert not any("truncated" in w for w in src.warnings), src.warnings
+
+
+def test_a_camera_that_changes_resolution_mid_way_is_analysed_throughout(tmp_path) -> None:
+    """Two MPEG-TS segments, 128×96 then 256×192 (an adaptive stream, a camera re-set),
+    joined as a recorder joins them: every later frame used to be skipped, each with its
+    own warning; they are scaled to the first size."""
+    import cv2
+
+    frames = list(breathing_frames(50.0))
+    parts = []
+    for name, scale, ks in (("a.ts", 1, range(0, 200)), ("b.ts", 2, range(200, 500))):
+        with av.open(str(tmp_path / name), "w", format="mpegts") as out:
+            stream = out.add_stream("libx264", rate=10)
+            stream.height, stream.width = 96 * scale, 128 * scale
+            stream.pix_fmt = "yuv420p"
+            stream.options = {"qp": "0", "preset": "ultrafast"}
+            for k in ks:
+                img = cv2.resize(frames[k][1], (128 * scale, 96 * scale))
+                frame = av.VideoFrame.from_ndarray(img, format="rgb24")
+                frame.pts = k
+                out.mux(stream.encode(frame))
+            out.mux(stream.encode())
+        parts.append((tmp_path / name).read_bytes())
+    path = tmp_path / "joined.ts"
+    path.write_bytes(b"".join(parts))
+    report, _run = analyze(Request({Modality.RGB: str(path)}, roi=parse_roi(ROI)))
+    late = [w for w in report["windows"] if w["start_s"] >= 20.0]
+    assert late and all(w["accepted"] for w in late), report["windows"]
+    assert report["rr_bpm"] == pytest.approx(15.0, abs=0.5)
+    changed = [w for w in report["warnings"] if "frame size changed" in w]
+    assert changed == [
+        "frame size changed from 128×96 to 256×192; frames are scaled to the first size"
+    ]

@@ -180,3 +180,23 @@ def test_a_steady_file_is_not_retimed(tmp_path: Path) -> None:
     times = [f.t for f in src]
     assert times == pytest.approx([k / 10 for k in range(400)], abs=1e-9)
     assert src.warnings == []
+
+
+def test_a_recording_whose_times_go_back_is_passed_on_for_the_engine_to_rebase() -> None:
+    """Two recordings joined (both start at 0): not a burst, not refused."""
+    from rrmon.sources.arrival import RecordedClock
+
+    notes: list[str] = []
+    clock = RecordedClock("joined.ts", notes.append)
+    times = [k / 10 for k in range(300)] * 2
+    assert [clock(t) for t in times] == times
+    assert notes == []
+
+
+def test_a_recording_of_identical_times_is_refused() -> None:
+    from rrmon.sources.arrival import RecordedClock
+
+    clock = RecordedClock("same.mkv", lambda _m: None, "; give --fps")
+    with pytest.raises(InputError, match=r"64 frames within 0\.0 ms.*give --fps"):
+        for _ in range(100):
+            clock(5.0)

@@ -33,7 +33,7 @@ import numpy as np
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile
 from rrmon.extract import channel_for
-from rrmon.frames import Box, Frame
+from rrmon.frames import Box, Frame, resized
 from rrmon.pose import PoseEstimator
 from rrmon.pose.tracker import Subject, Tracker
 from rrmon.timing import StageTimer
@@ -170,8 +170,11 @@ class Engine:
         if self.t0 is None:
             self.t0, self.shape, self.brightness = t, frame.shape, frame.brightness()
         if frame.shape != self.shape:
-            self._warn(f"frame size changed to {frame.shape} at t={t:.2f} s; frame skipped")
-            return []
+            self._warn(
+                f"frame size changed from {self.shape[1]}×{self.shape[0]} to "
+                f"{frame.shape[1]}×{frame.shape[0]}; frames are scaled to the first size"
+            )
+            frame = resized(frame, self.shape)
         primary = self.tracker.observe(frame, t, self.channel)
         with self.timer.stage("signal"):
             for subject in self.tracker.subjects():

@@ -275,3 +275,30 @@ def rotated(frame: Frame, turns: int) -> Frame:
     if isinstance(frame, ArrayFrame):
         return ArrayFrame(frame.t, turn(frame.image))
     raise TypeError(f"cannot rotate a {type(frame).__name__}")
+
+
+def resized(frame: Frame, shape: tuple[int, int]) -> Frame:
+    """``frame`` scaled to ``shape`` (height, width), kept in its own kind and type.
+
+    A camera or stream that changes resolution mid-way keeps its field of view: scaling
+    its frames back to the first size keeps every ROI and block grid where it was.
+    """
+    import cv2
+
+    h, w = shape
+    if isinstance(frame, YuvFrame):
+
+        def plane(p: np.ndarray, ph: int, pw: int) -> np.ndarray:
+            return cv2.resize(p, (pw, ph), interpolation=cv2.INTER_AREA)
+
+        ch, cw = (h + 1) // 2, (w + 1) // 2
+        return YuvFrame(
+            frame.t, plane(frame.y, h, w), plane(frame.u, ch, cw), plane(frame.v, ch, cw),
+            frame.full_range,
+        )  # fmt: skip
+    if isinstance(frame, ArrayFrame):
+        image = frame.image
+        if image.dtype not in (np.uint8, np.uint16, np.float32):
+            image = image.astype(np.float32)
+        return ArrayFrame(frame.t, cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA))
+    raise TypeError(f"cannot resize a {type(frame).__name__}")

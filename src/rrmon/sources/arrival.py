@@ -114,34 +114,35 @@ class RecordedClock:
 
     Intervals shorter than a camera's (``1 / FASTEST_FPS``, or repeats) mark a burst;
     from the first one on, times go through an ``ArrivalClock`` fed with the recording's
-    own times, and a rate over ``MIN_FIT_FRAMES`` frames beyond ``FASTEST_FPS`` is an
-    ``InputError`` (the times are not a camera's), ending with ``hint``. ``warn``
-    receives the notice that the times are re-timed.
+    own times, and ``MIN_FIT_FRAMES`` frames in a row faster than ``FASTEST_FPS`` are an
+    ``InputError`` (the times are not a camera's), ending with ``hint``. A time that goes
+    back starts the fit afresh and is passed on as it is (the engine re-bases it).
+    ``warn`` receives the notice that the times are re-timed.
     """
 
     def __init__(self, name: str, warn: Callable[[str], None], hint: str = "") -> None:
         self.name, self.warn, self.hint = name, warn, hint
         self.clock = ArrivalClock()
         self.bursty = False
-        self.n = 0
-        self.t_first: float | None = None
-        self.t_prev: float | None = None
+        self._recent: deque[float] = deque(maxlen=MIN_FIT_FRAMES)
 
     def __call__(self, t: float) -> float:
-        self.n += 1
-        if self.t_first is None:
-            self.t_first = t
-        if self.t_prev is not None and t - self.t_prev < 0.9 / FASTEST_FPS:
+        prev = self._recent[-1] if self._recent else None
+        if prev is not None and t < prev:
+            self.clock = ArrivalClock()
+            self._recent.clear()
+        elif prev is not None and t - prev < 0.9 / FASTEST_FPS:
             self.bursty = True
-        self.t_prev = t
+        self._recent.append(t)
         smooth = self.clock(t)
-        if not self.bursty:
+        if not self.bursty or (prev is not None and t < prev):
             return t
-        span = t - self.t_first
-        if self.n >= MIN_FIT_FRAMES and (span <= 0 or (self.n - 1) / span > FASTEST_FPS):
+        span = t - self._recent[0]
+        if len(self._recent) == MIN_FIT_FRAMES and span < (MIN_FIT_FRAMES - 1) / FASTEST_FPS:
             raise InputError(
-                f"{self.name}: its timestamps put {self.n} frames within {1000 * span:.1f} ms, "
-                f"closer than any camera records (over {FASTEST_FPS:g} fps){self.hint}"
+                f"{self.name}: its timestamps put {MIN_FIT_FRAMES} frames within "
+                f"{1000 * span:.1f} ms, closer than any camera records (over "
+                f"{FASTEST_FPS:g} fps){self.hint}"
             )
         if self.clock.rate:
             self.warn(

@@ -272,6 +272,8 @@ class FileSource:
         except (av.error.FFmpegError, EOFError, OSError) as exc:
             msg = f"{self.name}: decoding stopped after {index} frames ({_short(exc)})"
             if index == 0:
+                if is_file_url(self.name):  # FFmpeg seeks to an index at the file's end
+                    msg += "; does the server answer byte-range requests?"
                 raise InputError(msg) from None
             stopped = True
             self.warnings.append(msg + "; results use the frames that were readable")
