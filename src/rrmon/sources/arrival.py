@@ -131,12 +131,14 @@ class RecordedClock:
         if prev is not None and t < prev:
             self.clock = ArrivalClock()
             self._recent.clear()
-        elif prev is not None and t - prev < 0.9 / FASTEST_FPS:
+        elif prev is not None and t - prev < 0.9 / FASTEST_FPS and not self.bursty:
             self.bursty = True
+            for earlier in self._recent:  # the fit starts from the frames just before
+                self.clock(earlier)
         self._recent.append(t)
-        smooth = self.clock(t)
         if not self.bursty or (prev is not None and t < prev):
             return t
+        smooth = self.clock(t)
         span = t - self._recent[0]
         if len(self._recent) == MIN_FIT_FRAMES and span < (MIN_FIT_FRAMES - 1) / FASTEST_FPS:
             raise InputError(
