@@ -255,3 +255,50 @@ class YuvFrame:
     def brightness(self) -> float:
         gain, offset = self._luma_scale()
         return float(np.clip((self.y.mean() - offset) * gain, 0.0, 255.0))
+
+
+def rotated(frame: Frame, turns: int) -> Frame:
+    """``frame`` turned ``turns`` quarter turns counter-clockwise (``np.rot90``'s sense).
+
+    A container's display matrix asks for this (a phone video recorded upright); the
+    planes are copied into C order, as the block-mean gathers read them by row stride.
+    """
+    turns %= 4
+    if turns == 0:
+        return frame
+
+    def turn(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.rot90(a, turns))
+
+    if isinstance(frame, YuvFrame):
+        return YuvFrame(frame.t, turn(frame.y), turn(frame.u), turn(frame.v), frame.full_range)
+    if isinstance(frame, ArrayFrame):
+        return ArrayFrame(frame.t, turn(frame.image))
+    raise TypeError(f"cannot rotate a {type(frame).__name__}")
+
+
+def resized(frame: Frame, shape: tuple[int, int]) -> Frame:
+    """``frame`` scaled to ``shape`` (height, width), kept in its own kind and type.
+
+    A camera or stream that changes resolution mid-way keeps its field of view: scaling
+    its frames back to the first size keeps every ROI and block grid where it was.
+    """
+    import cv2
+
+    h, w = shape
+    if isinstance(frame, YuvFrame):
+
+        def plane(p: np.ndarray, ph: int, pw: int) -> np.ndarray:
+            return cv2.resize(p, (pw, ph), interpolation=cv2.INTER_AREA)
+
+        ch, cw = (h + 1) // 2, (w + 1) // 2
+        return YuvFrame(
+            frame.t, plane(frame.y, h, w), plane(frame.u, ch, cw), plane(frame.v, ch, cw),
+            frame.full_range,
+        )  # fmt: skip
+    if isinstance(frame, ArrayFrame):
+        image = frame.image
+        if image.dtype not in (np.uint8, np.uint16, np.float32):
+            image = image.astype(np.float32)
+        return ArrayFrame(frame.t, cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA))
+    raise TypeError(f"cannot resize a {type(frame).__name__}")

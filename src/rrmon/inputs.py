@@ -58,6 +58,28 @@ def split_bag_topic(spec: str) -> tuple[str, str | None]:
     return spec, None
 
 
+FILE_URL_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv", ".webm", ".avi", ".ts", ".mts", ".flv")
+
+
+def is_file_url(spec: str | Path) -> bool:
+    """Whether ``spec`` is an ``http(s)://`` URL of a video file (by its path's suffix).
+
+    Such a URL is read as a file, with its own timestamps, to its end; any other HTTP
+    URL is a live stream (``rrmon.sources.camera``).
+    """
+    head, sep, rest = str(spec).partition("://")
+    if not sep or head.lower() not in ("http", "https"):
+        return False
+    path = rest.split("?", 1)[0].split("#", 1)[0]
+    return "/" in path and path.lower().endswith(FILE_URL_SUFFIXES)
+
+
+def is_stream(spec: str | Path) -> bool:
+    """Whether SOURCE is a camera or a network stream (not a file, even on a server)."""
+    scheme = url_scheme(spec)
+    return is_camera(spec) or (scheme in URL_SCHEMES and not is_file_url(spec))
+
+
 def file_url_path(spec: str) -> str:
     """The local path of a ``file://`` URL (``file:///a%20b.mp4`` → ``/a b.mp4``)."""
     parts = urlsplit(spec)
