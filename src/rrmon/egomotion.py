@@ -1,0 +1,283 @@
+"""The camera's own motion, measured from the scene outside the people (beyond the paper).
+
+The paper assumes a still camera and names RR during robot locomotion as future work.
+A robot that trots, approaches or drives moves its camera, and every block of the chest
+then moves with the picture. This stage measures that motion per frame:
+
+1. a gray copy of the frame no wider than ``width_px`` (``small_gray``);
+2. corners (``cv2.goodFeaturesToTrack``) on a *key frame*, outside the people's boxes
+   grown by a margin (``scene_mask``), tracked into the current frame with pyramidal
+   Lucas–Kanade (``cv2.calcOpticalFlowPyrLK``) and checked forward–backward;
+3. a robust similarity fit key → current (``cv2.estimateAffinePartial2D``, RANSAC, then
+   a least-squares refinement on the inliers): shift, rotation and scale, with the
+   number of inliers and their median residual (``fit_similarity``);
+4. where too few corners survive (a bare wall, a dark frame), the translation alone from
+   phase correlation of the masked frames (``cv2.phaseCorrelate``).
+
+Tracking against a key frame rather than the previous frame keeps the estimate from
+drifting as a random walk (a chain of 150 frame-to-frame estimates of 0.02 px error
+wanders by 0.25 px, as much as a breath); the key frame is renewed when the view has
+moved too far from it (``EgoTracker``). Motions are similarities about the frame centre
+in full-frame pixels: ``p' = c + s·R(θ)·(p − c) + (dx, dy)``; ``EgoTracker.pose`` is the
+cumulative transform from the first frame to the current one (3×3, homogeneous).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from rrmon.frames import ArrayFrame, Box, Frame, YuvFrame
+
+MIN_FEATURES = 12  # fewer tracked corners than this: the phase-correlation fallback
+MIN_RESPONSE = 0.05  # a phase-correlation peak weaker than this is no estimate
+MIN_CONTRAST = 2.0  # gray levels (std) below which a frame holds nothing to correlate
+FB_MAX_PX = 0.5  # forward–backward disagreement (small-image px) beyond which a track is dropped
+RANSAC_PX = 1.0  # small-image px: a corner farther than this from the fit is an outlier
+REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this shift...
+REKEY_SCALE = 0.06  # ... or this relative scale change, ...
+REKEY_DEG = 4.0  # ... or this rotation, ...
+REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
+FEATURES, PHASE, NONE = "features", "phase", "none"
+
+
+@dataclass(frozen=True, slots=True)
+class Similarity:
+    """One similarity transform about the frame centre, in full-frame pixels.
+
+    ``p' = c + scale·R(rotation)·(p − c) + (dx, dy)`` with ``c`` the frame centre;
+    ``inliers`` the corners that agree with it, ``residual_px`` their median distance
+    from it (full-frame px), ``method`` how it was measured (``features``, ``phase``,
+    or ``none``: no estimate, the identity).
+    """
+
+    dx: float = 0.0
+    dy: float = 0.0
+    rotation_deg: float = 0.0
+    scale: float = 1.0
+    inliers: int = 0
+    residual_px: float = 0.0
+    method: str = NONE
+
+    @property
+    def ok(self) -> bool:
+        """Whether the motion was measured (not the identity standing in for a failure)."""
+        return self.method != NONE
+
+    def matrix(self, centre: tuple[float, float]) -> np.ndarray:
+        """The 3×3 homogeneous matrix of this transform for a frame centred on ``centre``."""
+        return similarity_matrix(self.dx, self.dy, self.rotation_deg, self.scale, centre)
+
+
+def similarity_matrix(
+    dx: float, dy: float, rotation_deg: float, scale: float, centre: tuple[float, float]
+) -> np.ndarray:
+    """3×3 matrix of ``p' = c + s·R(θ)·(p − c) + (dx, dy)``.
+
+    Examples
+    --------
+    >>> m = similarity_matrix(2.0, -1.0, 90.0, 1.0, (10.0, 10.0))
+    >>> (m @ [20.0, 10.0, 1.0]).round(6).tolist()  # (20, 10) turns to (10, 20), then shifts
+    [12.0, 19.0, 1.0]
+    """
+    th = math.radians(rotation_deg)
+    a, b = scale * math.cos(th), scale * math.sin(th)
+    cx, cy = centre
+    return np.array(
+        [
+            [a, -b, cx + dx - a * cx + b * cy],
+            [b, a, cy + dy - b * cx - a * cy],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def decompose(m: np.ndarray, centre: tuple[float, float]) -> tuple[float, float, float, float]:
+    """(dx, dy, rotation_deg, scale) of a similarity matrix ``m`` (2×3 or 3×3) about ``centre``.
+
+    Examples
+    --------
+    >>> [round(v, 6) for v in decompose(similarity_matrix(1.5, 2.0, -3.0, 1.02, (5, 7)), (5, 7))]
+    [1.5, 2.0, -3.0, 1.02]
+    """
+    a, b = float(m[0, 0]), float(m[1, 0])
+    cx, cy = centre
+    dx = float(m[0, 2]) - cx + a * cx - b * cy
+    dy = float(m[1, 2]) - cy + b * cx + a * cy
+    return dx, dy, math.degrees(math.atan2(b, a)), math.hypot(a, b)
+
+
+def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
+    """A uint8 gray copy of ``frame`` no wider than ``width_px``, and its scale (small/full).
+
+    A decoder's frame gives its luma plane as it is (no colour conversion); the copy is
+    an area average, so its pixels are less noisy than the frame's.
+    """
+    if isinstance(frame, YuvFrame):
+        gray = frame.y
+    elif isinstance(frame, ArrayFrame) and frame.image.ndim == 2 and frame.image.dtype == np.uint8:
+        gray = frame.image
+    else:
+        gray = cv2.cvtColor(frame.rgb(), cv2.COLOR_RGB2GRAY)
+    h, w = gray.shape
+    if w <= width_px:
+        return np.ascontiguousarray(gray), 1.0
+    f = width_px / w
+    size = (width_px, max(1, int(round(h * f))))
+    return cv2.resize(gray, size, interpolation=cv2.INTER_AREA), f
+
+
+def scene_mask(shape: tuple[int, int], boxes: list[Box], scale: float, margin: float) -> np.ndarray:
+    """uint8 mask (255 = scene) of a small image of ``shape``: the people's full-frame
+    ``boxes`` grown by ``margin`` of their size on every side, scaled by ``scale``, are 0."""
+    h, w = shape
+    mask = np.full((h, w), 255, np.uint8)
+    for x0, y0, x1, y1 in boxes:
+        mw, mh = margin * (x1 - x0), margin * (y1 - y0)
+        c0, r0 = max(0, int((x0 - mw) * scale)), max(0, int((y0 - mh) * scale))
+        c1, r1 = (
+            min(w, int(math.ceil((x1 + mw) * scale))),
+            min(h, int(math.ceil((y1 + mh) * scale))),
+        )
+        mask[r0:r1, c0:c1] = 0
+    return mask
+
+
+def fit_similarity(
+    src: np.ndarray, dst: np.ndarray, centre: tuple[float, float], scale: float
+) -> Similarity:
+    """The robust similarity taking corners ``src`` to ``dst`` (n×2, small-image px).
+
+    The corners are mapped to full-frame pixels first (an area resize by ``scale``
+    puts small pixel ``p`` at full ``(p + ½)/scale − ½``); RANSAC (``RANSAC_PX`` small
+    pixels) then a Levenberg–Marquardt refinement on the inliers (OpenCV's
+    ``estimateAffinePartial2D``), about the full frame's ``centre``. The identity
+    (``method`` none) where fewer than ``MIN_FEATURES`` corners or inliers remain.
+    """
+    if len(src) < MIN_FEATURES:
+        return Similarity()
+    a = (src.astype(np.float64) + 0.5) / scale - 0.5
+    b = (dst.astype(np.float64) + 0.5) / scale - 0.5
+    m, inl = cv2.estimateAffinePartial2D(
+        a, b, method=cv2.RANSAC, ransacReprojThreshold=RANSAC_PX / scale, maxIters=500,
+        confidence=0.995, refineIters=20,
+    )  # fmt: skip
+    if m is None or inl is None or int(inl.sum()) < MIN_FEATURES:
+        return Similarity()
+    keep = inl.ravel().astype(bool)
+    pred = a[keep] @ m[:, :2].T + m[:, 2]
+    residual = float(np.median(np.linalg.norm(pred - b[keep], axis=1)))
+    dx, dy, rot, s = decompose(m, centre)
+    return Similarity(dx, dy, rot, s, int(keep.sum()), residual, FEATURES)
+
+
+def phase_shift(
+    key: np.ndarray, cur: np.ndarray, mask: np.ndarray, centre: tuple[float, float], scale: float
+) -> Similarity:
+    """The translation key → current by phase correlation of the masked, windowed frames.
+
+    A fallback where corners are too few (no rotation or scale); the people, set to the
+    frames' mean, barely weigh in. The identity where the correlation peak is weak.
+    """
+    win = cv2.createHanningWindow(key.shape[::-1], cv2.CV_32F)
+    keep = mask > 0
+    a, b = key.astype(np.float32), cur.astype(np.float32)
+    if not keep.any() or min(float(a[keep].std()), float(b[keep].std())) < MIN_CONTRAST:
+        return Similarity()
+    a = np.where(keep, a, a[keep].mean()).astype(np.float32)
+    b = np.where(keep, b, b[keep].mean()).astype(np.float32)
+    (sx, sy), response = cv2.phaseCorrelate(a, b, win)
+    if response < MIN_RESPONSE:
+        return Similarity()
+    return Similarity(sx / scale, sy / scale, 0.0, 1.0, 0, 0.0, PHASE)
+
+
+class EgoTracker:
+    """The camera's motion frame by frame, against a key frame (see the module docstring).
+
+    ``step(frame, people)`` returns the motion from the previous frame to this one and
+    updates ``pose``, the cumulative transform since the first frame (3×3).
+    """
+
+    def __init__(self, width_px: int = 320, max_features: int = 200, margin: float = 0.25):
+        self.width_px = width_px
+        self.max_features = max_features
+        self.margin = margin
+        self.pose = np.eye(3)  # first frame → current frame
+        self.last = Similarity()
+        self._key: np.ndarray | None = None
+        self._key_mask: np.ndarray | None = None
+        self._key_pts: np.ndarray | None = None
+        self._key_pose = np.eye(3)  # first frame → key frame
+        self._guess: np.ndarray | None = None  # the last tracked positions of the key's corners
+        self._centre = (0.0, 0.0)
+        self._scale = 1.0
+
+    def step(self, frame: Frame, people: list[Box]) -> Similarity:
+        """Measure the motion from the previous frame to ``frame``; ``people`` are boxes to
+        leave out (full-frame px). The first frame, and a frame that gives no estimate,
+        leave ``pose`` as it was (``Similarity.ok`` False)."""
+        gray, scale = small_gray(frame, self.width_px)
+        mask = scene_mask(gray.shape, people, scale, self.margin)
+        h, w = frame.shape
+        if self._key is None or self._key.shape != gray.shape:
+            self._centre, self._scale = ((w - 1) / 2.0, (h - 1) / 2.0), scale
+            self._rekey(gray, mask, np.eye(3))
+            return Similarity()
+        rel = self._measure(gray, mask)  # key → current
+        if not rel.ok:
+            self.last = rel
+            return rel
+        pose = rel.matrix(self._centre) @ self._key_pose
+        step = pose @ np.linalg.inv(self.pose)
+        dx, dy, rot, s = decompose(step, self._centre)
+        self.last = Similarity(dx, dy, rot, s, rel.inliers, rel.residual_px, rel.method)
+        self.pose = pose
+        tracked = rel.inliers / max(1, len(self._key_pts) if self._key_pts is not None else 1)
+        if (
+            rel.method != FEATURES
+            or math.hypot(rel.dx, rel.dy) * scale > REKEY_SHIFT * gray.shape[1]
+            or abs(rel.scale - 1.0) > REKEY_SCALE
+            or abs(rel.rotation_deg) > REKEY_DEG
+            or tracked < REKEY_KEEP
+        ):
+            self._rekey(gray, mask, pose)
+        return self.last
+
+    def _rekey(self, gray: np.ndarray, mask: np.ndarray, pose: np.ndarray) -> None:
+        pts = cv2.goodFeaturesToTrack(
+            gray, self.max_features, qualityLevel=0.01, minDistance=max(3, gray.shape[1] // 40),
+            mask=mask, blockSize=5,
+        )  # fmt: skip
+        self._key = gray
+        self._key_mask = mask
+        self._key_pts = None if pts is None else pts.reshape(-1, 2).astype(np.float32)
+        self._guess = None if self._key_pts is None else self._key_pts.copy()
+        self._key_pose = pose
+
+    def _measure(self, gray: np.ndarray, mask: np.ndarray) -> Similarity:
+        """The similarity key → ``gray``: tracked corners, or phase correlation."""
+        assert self._key is not None and self._key_mask is not None
+        pts = self._key_pts
+        if pts is not None and len(pts) >= MIN_FEATURES and self._guess is not None:
+            lk = dict(winSize=(15, 15), maxLevel=3, criteria=(3, 30, 0.003))
+            nxt, st, _ = cv2.calcOpticalFlowPyrLK(
+                self._key, gray, pts, self._guess.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk
+            )
+            back, st2, _ = cv2.calcOpticalFlowPyrLK(
+                gray, self._key, nxt, pts.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk
+            )
+            good = (st.ravel() == 1) & (st2.ravel() == 1)
+            good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX
+            h, w = gray.shape
+            xi = np.clip(nxt[:, 0].astype(int), 0, w - 1)
+            yi = np.clip(nxt[:, 1].astype(int), 0, h - 1)
+            good &= mask[yi, xi] > 0  # a corner that moved onto a person is not scene
+            fit = fit_similarity(pts[good], nxt[good], self._centre, self._scale)
+            if fit.ok:
+                self._guess = np.where(good[:, None], nxt, self._guess)
+                return fit
+        return phase_shift(self._key, gray, mask & self._key_mask, self._centre, self._scale)

@@ -1,0 +1,90 @@
+"""Known-answer tests of the camera's own motion (rrmon.egomotion)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from rrmon.egomotion import EgoTracker, decompose, phase_shift, scene_mask, similarity_matrix
+from rrmon.frames import ArrayFrame
+
+W, H = 640, 360
+CENTRE = ((W - 1) / 2.0, (H - 1) / 2.0)
+
+
+def texture(seed: int = 0) -> np.ndarray:
+    """A scene with corners at many scales: blurred noise plus some rectangles."""
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (H, W)).astype(np.float32), (0, 0), 2.5)
+    img = (img - img.mean()) * 4.0 + 128.0
+    for _ in range(60):
+        x, y = rng.integers(0, W - 40), rng.integers(0, H - 40)
+        cv2.rectangle(
+            img, (int(x), int(y)), (int(x) + 25, int(y) + 18), float(rng.uniform(0, 255)), -1
+        )
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def warped(img: np.ndarray, dx: float, dy: float, rot: float, scale: float) -> np.ndarray:
+    m = similarity_matrix(dx, dy, rot, scale, CENTRE)[:2]
+    return cv2.warpAffine(img, m, (W, H), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def measured(dx: float, dy: float, rot: float, scale: float, people=()):
+    img = texture()
+    tracker = EgoTracker(width_px=320)
+    assert not tracker.step(ArrayFrame(0.0, img), list(people)).ok
+    return tracker.step(ArrayFrame(0.1, warped(img, dx, dy, rot, scale)), list(people))
+
+
+@pytest.mark.parametrize(
+    ("dx", "dy", "rot", "scale"),
+    [(3.3, -1.7, 0.0, 1.0), (0.0, 0.0, 0.6, 1.0), (0.0, 0.0, 0.0, 1.012), (-2.2, 4.1, -0.4, 0.99)],
+)
+def test_known_motion_is_recovered(dx, dy, rot, scale):
+    m = measured(dx, dy, rot, scale)
+    assert m.ok and m.method == "features" and m.inliers >= 50
+    assert abs(m.dx - dx) < 0.1 and abs(m.dy - dy) < 0.1
+    assert abs(m.rotation_deg - rot) < 0.05
+    assert abs(m.scale - scale) < 0.002
+    assert m.residual_px < 0.5
+
+
+def test_people_are_left_out():
+    """A person moving on their own inside their box does not pull the estimate."""
+    img = texture()
+    cur = warped(img, 1.5, 0.0, 0.0, 1.0)
+    box = (200, 60, 420, 330)
+    cur[60:330, 200:420] = warped(img, -6.0, 5.0, 0.0, 1.0)[60:330, 200:420]
+    tracker = EgoTracker(width_px=320)
+    tracker.step(ArrayFrame(0.0, img), [box])
+    m = tracker.step(ArrayFrame(0.1, cur), [box])
+    assert abs(m.dx - 1.5) < 0.1 and abs(m.dy) < 0.1
+
+
+def test_pose_accumulates_across_key_frames():
+    """A steady drift well past the key frame's renewal stays unbiased (no random walk)."""
+    img = texture()
+    tracker = EgoTracker(width_px=320)
+    for i in range(40):
+        tracker.step(ArrayFrame(i / 10, warped(img, 1.0 * i, 0.3 * i, 0.0, 1.0)), [])
+    dx, dy, rot, s = decompose(tracker.pose, CENTRE)
+    assert abs(dx - 39.0) < 0.3 and abs(dy - 11.7) < 0.3 and abs(rot) < 0.05 and abs(s - 1) < 0.002
+
+
+def test_phase_correlation_fallback():
+    img = texture()
+    small = cv2.resize(img, (320, 180), interpolation=cv2.INTER_AREA)
+    cur = cv2.resize(warped(img, 4.0, -2.0, 0.0, 1.0), (320, 180), interpolation=cv2.INTER_AREA)
+    mask = scene_mask(small.shape, [], 0.5, 0.25)
+    m = phase_shift(small, cur, mask, CENTRE, 0.5)
+    assert m.method == "phase" and abs(m.dx - 4.0) < 0.2 and abs(m.dy + 2.0) < 0.2
+
+
+def test_featureless_frame_gives_no_estimate():
+    flat = np.full((H, W), 90, np.uint8)
+    tracker = EgoTracker()
+    tracker.step(ArrayFrame(0.0, flat), [])
+    assert not tracker.step(ArrayFrame(0.1, flat), []).ok
+    assert np.allclose(tracker.pose, np.eye(3))
