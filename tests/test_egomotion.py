@@ -88,3 +88,93 @@ def test_featureless_frame_gives_no_estimate():
     tracker.step(ArrayFrame(0.0, flat), [])
     assert not tracker.step(ArrayFrame(0.1, flat), []).ok
     assert np.allclose(tracker.pose, np.eye(3))
+
+
+# ---------------------------------------------------------------- the gate (rrmon.window)
+
+FS = 10.0
+
+
+def camera(t: np.ndarray, seed: int, in_band: float) -> np.ndarray:
+    """A trotting camera's displacement (px, x and y): a 2 Hz step with its harmonic and
+    an irregular sway of ``in_band`` px inside the respiratory band."""
+    rng = np.random.default_rng(seed)
+    bob = 2.0 * np.sin(2 * np.pi * 2.0 * t) + 0.5 * np.sin(2 * np.pi * 4.0 * t + 1.0)
+    f, p = rng.uniform(0.15, 0.5, 3), rng.uniform(0, 6.3, 3)
+    sway = np.sin(2 * np.pi * f[0] * t + p[0]) + 0.3 * np.sin(
+        2 * np.pi * f[1:, None] * t + p[1:, None]
+    ).sum(0)
+    return np.stack([0.3 * bob + 0.5 * in_band * sway, bob + in_band * sway], axis=1)
+
+
+def summary(t: np.ndarray, shift: np.ndarray):
+    from rrmon.egomotion import EgoMotionSummary
+
+    n = t.size
+    return EgoMotionSummary(
+        t, shift, np.zeros(n), np.ones(n), np.ones(n, bool), np.full(n, 0.05), 60.0, 640
+    )
+
+
+def chest(t: np.ndarray, shift: np.ndarray, breathing: float, seed: int) -> np.ndarray:
+    """64 block signals that see the camera through gains of their own (their gradients)
+    and, if ``breathing`` > 0, a 15 BPM breath."""
+    rng = np.random.default_rng(seed + 1)
+    gains = rng.normal(0.0, 1.0, (2, 64))
+    breath = breathing * np.sin(2 * np.pi * 0.25 * t)[:, None] * rng.uniform(0.5, 1.0, 64)
+    return shift @ gains + breath + 0.05 * rng.standard_normal((t.size, 64))
+
+
+def analysed(x, t, motion=None):
+    from rrmon.config import Modality, load_profile
+    from rrmon.window import WindowMethod, analyse_window
+
+    m = WindowMethod.from_profile(load_profile(), Modality.RGB)
+    return analyse_window(t, x, start=10.0, end=25.0, method=m, motion=motion)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_moving_camera_without_breathing_gives_no_rate(seed):
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=1.0)
+    x = chest(t, shift, breathing=0.0, seed=seed)
+    w, history = analysed(x, t, summary(t, shift))
+    assert w.camera_moving and not w.accepted and w.rr_bpm is None
+    assert w.reason == "camera_motion" and w.breathing == "unknown"
+    assert w.motion_explained is not None and w.motion_explained > 0.9
+    assert history.breathing == type(history.breathing)()  # the baseline did not advance
+
+
+def test_unmeasured_motion_is_what_gets_a_rate():
+    """The same window without its motion: the camera's sway passes for breathing (the
+    lie the gate exists for), so the test above cannot pass by itself."""
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, 0, in_band=1.0)
+    w, _ = analysed(chest(t, shift, breathing=0.0, seed=0), t)
+    assert w.accepted and w.camera_moving is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_breathing_under_gait_bob_gives_its_rate(seed):
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=0.15)
+    x = chest(t, shift, breathing=0.4, seed=seed)
+    w, _ = analysed(x, t, summary(t, shift))
+    assert w.camera_moving and w.accepted, w.reason
+    assert abs(w.rr_bpm - 15.0) < 1.0
+    assert w.motion_hz == pytest.approx(2.0, abs=0.1)
+
+
+def test_still_camera_is_judged_as_without_motion():
+    t = np.arange(0, 25, 1 / FS)
+    rng = np.random.default_rng(3)
+    still = 0.03 * rng.standard_normal((t.size, 2))  # the estimate's own noise
+    x = chest(t, np.zeros((t.size, 2)), breathing=0.4, seed=3)
+    with_m, _ = analysed(x, t, summary(t, still))
+    without, _ = analysed(x, t)
+    assert with_m.camera_moving is False
+    assert (with_m.accepted, with_m.rr_bpm, with_m.reason) == (
+        without.accepted,
+        without.rr_bpm,
+        without.reason,
+    )

@@ -238,6 +238,43 @@ class BreathingConfig(_Strict):
         return self
 
 
+class EgoMotionConfig(_Strict):
+    """The camera's own motion and the gate it sets (beyond the paper; ``rrmon.egomotion``).
+
+    The motion is measured on a gray copy ``width_px`` wide, from up to ``max_features``
+    corners outside the people's boxes grown by ``mask_margin``. A window whose chest
+    the camera moved by more than ``moving_fraction`` of the frame width (rms) is a
+    moving window (``rrmon.window.motion_gate``).
+    """
+
+    enabled: bool = Field(default=True, description="measure the camera's motion; false = paper")
+    width_px: int = Field(default=320, ge=64, le=1920, description="width of the gray copy")
+    max_features: int = Field(default=200, ge=20, le=2000, description="corners tracked")
+    mask_margin: float = Field(
+        default=0.25, ge=0.0, le=2.0, description="person box growth before the scene"
+    )
+    moving_fraction: float = Field(
+        default=5e-4,
+        gt=0.0,
+        le=0.1,
+        description="rms camera displacement at the chest, as a share of the frame width, "
+        "above which a window is moving (0.32 px at 640, 0.96 px at 1080p)",
+    )
+    max_explained: float = Field(
+        default=0.9,
+        gt=0.0,
+        le=1.0,
+        description="moving: no rate where the camera's motion explains this share of the "
+        "chest's in-band power",
+    )
+    max_lost: float = Field(
+        default=0.1,
+        ge=0.0,
+        le=1.0,
+        description="moving: no rate where more than this share of frames has no estimate",
+    )
+
+
 PosePass = Literal["upright", "rotated_90", "rotated_180", "rotated_270", "crop_x2", "crop_x3"]
 
 
@@ -317,6 +354,7 @@ class Profile(_Strict):
     rate: RateConfig = RateConfig()
     breathing: BreathingConfig = BreathingConfig()
     pose: PoseConfig = PoseConfig()
+    ego: EgoMotionConfig = EgoMotionConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> Profile:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import signal
 
 from rrmon.frames import ArrayFrame, Box, Frame, YuvFrame
 
@@ -281,3 +282,107 @@ class EgoTracker:
                 self._guess = np.where(good[:, None], nxt, self._guess)
                 return fit
         return phase_shift(self._key, gray, mask & self._key_mask, self._centre, self._scale)
+
+
+@dataclass(frozen=True, slots=True)
+class EgoMotionSummary:
+    """The camera's motion at one chest over a span of frames, for one window's gate.
+
+    ``t`` (n,) frame times; ``shift`` (n, 2) the displacement (x, y) in full-frame pixels
+    of the chest's centre caused by the camera, ``rotation_deg`` and ``scale`` (n,) the
+    camera's rotation and zoom, all relative to the span's first frame; ``ok`` (n,)
+    whether the frame's motion was measured; ``residual_px`` (n,) the fit's median
+    residual; ``radius_px`` half the chest ROI's diagonal (how far rotation and zoom
+    move its edge); ``width_px`` the frame's width.
+    """
+
+    t: np.ndarray
+    shift: np.ndarray
+    rotation_deg: np.ndarray
+    scale: np.ndarray
+    ok: np.ndarray
+    residual_px: np.ndarray
+    radius_px: float
+    width_px: int
+
+    def within(self, start: float, end: float) -> EgoMotionSummary:
+        """The samples inside ``[start, end]``."""
+        k = (self.t >= start - 1e-9) & (self.t <= end + 1e-9)
+        return EgoMotionSummary(
+            self.t[k], self.shift[k], self.rotation_deg[k], self.scale[k], self.ok[k],
+            self.residual_px[k], self.radius_px, self.width_px,
+        )  # fmt: skip
+
+    @property
+    def excursion(self) -> np.ndarray:
+        """(n,) distance of the chest's edge from its mean position over the span (px):
+        the centre's shift, with the rotation and zoom at ``radius_px`` added."""
+        if self.t.size == 0:
+            return np.zeros(0)
+        d = self.shift - self.shift.mean(axis=0)
+        rot = np.radians(self.rotation_deg - self.rotation_deg.mean()) * self.radius_px
+        zoom = (self.scale - self.scale.mean()) * self.radius_px
+        return np.sqrt((d**2).sum(axis=1) + rot**2 + zoom**2)
+
+    @property
+    def rms_px(self) -> float:
+        """Rms camera displacement of the chest (``excursion``) in pixels."""
+        e = self.excursion
+        return float(np.sqrt(np.mean(e**2))) if e.size else 0.0
+
+    @property
+    def rotation_range_deg(self) -> float:
+        return float(np.ptp(self.rotation_deg)) if self.t.size else 0.0
+
+    @property
+    def scale_change_pct(self) -> float:
+        return 100.0 * float(np.ptp(self.scale)) if self.t.size else 0.0
+
+    @property
+    def median_residual_px(self) -> float | None:
+        """Median fit residual over the frames measured with corners (None without any)."""
+        r = self.residual_px[self.ok & (self.residual_px > 0)]
+        return float(np.median(r)) if r.size else None
+
+    @property
+    def lost(self) -> float:
+        """Share of the frames whose motion could not be measured."""
+        return float(1.0 - self.ok.mean()) if self.t.size else 0.0
+
+    def dominant_hz(self) -> float | None:
+        """Frequency of the strongest component of the chest's displacement (Hz): a
+        quadruped's step, a vibration; None for fewer than 8 frames."""
+        if self.t.size < 8:
+            return None
+        fs = 1.0 / float(np.median(np.diff(self.t)))
+        grid = np.arange(self.t[0], self.t[-1], 1.0 / fs)
+        x = np.stack([np.interp(grid, self.t, c) for c in self.shift.T], axis=1)
+        x = signal.detrend(x, axis=0)
+        f, p = signal.periodogram(x, fs=fs, axis=0, window="hann")
+        p = p.sum(axis=1)
+        k = 1 + int(np.argmax(p[1:])) if p.size > 1 else 0
+        return float(f[k])
+
+
+def summarise(
+    t: np.ndarray, poses: np.ndarray, ok: np.ndarray, residual_px: np.ndarray,
+    chest: Box, width_px: int, centre: tuple[float, float],
+) -> EgoMotionSummary:  # fmt: skip
+    """The camera's motion at the chest ``chest`` from cumulative poses (n, 3, 3).
+
+    Each frame's pose relative to the first, ``poses[k] · poses[0]⁻¹``, moves the chest's
+    centre by ``shift``; its rotation and zoom are read about the frame ``centre``.
+    """
+    x0, y0, x1, y1 = chest
+    c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
+    if len(poses) == 0:
+        e = np.zeros(0)
+        return EgoMotionSummary(e, np.zeros((0, 2)), e, e, e.astype(bool), e, 0.0, width_px)
+    rel = poses @ np.linalg.inv(poses[0])
+    shift = (rel @ c)[:, :2] - c[:2]
+    parts = np.array([decompose(m, centre) for m in rel])
+    radius = 0.5 * math.hypot(x1 - x0, y1 - y0)
+    return EgoMotionSummary(
+        np.asarray(t, float), shift, parts[:, 2], parts[:, 3], np.asarray(ok, bool),
+        np.asarray(residual_px, float), radius, width_px,
+    )  # fmt: skip

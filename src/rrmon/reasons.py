@@ -33,3 +33,4 @@ class Reason(StrEnum):
     BREATHING_ABSENT = "breathing_absent"  # at the noise floor, never seen breathing
     NOISE_FLOOR = "noise_floor"  # the chest's in-band power at the noise floor: no rate
     REDUCED = "reduced_excursion"  # below half the baseline, which cannot resolve an apnea
+    CAMERA_MOTION = "camera_motion"  # the camera moved the chest more than compensation removes

@@ -22,8 +22,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal
 
 from rrmon.breathing import (
+    PRESENT,
     UNKNOWN,
     BreathingState,
     Event,
@@ -31,8 +33,10 @@ from rrmon.breathing import (
     measure_amplitude,
     reference_blocks,
 )
-from rrmon.config import BreathingConfig, Modality, Profile, Thresholds
+from rrmon.config import BreathingConfig, EgoMotionConfig, Modality, Profile, Thresholds
+from rrmon.egomotion import EgoMotionSummary
 from rrmon.filtering import (
+    band_edges_hz,
     bandpass,
     remove_common,
     resample_uniform,
@@ -75,6 +79,7 @@ class WindowMethod:
     cross_window_tolerance: float
     cross_window_support: float
     breathing: BreathingConfig
+    ego: EgoMotionConfig = EgoMotionConfig()
 
     @property
     def settle_s(self) -> float:
@@ -112,6 +117,7 @@ class WindowMethod:
             cross_window_tolerance=r.cross_window_tolerance,
             cross_window_support=r.cross_window_support,
             breathing=profile.breathing,
+            ego=profile.ego,
         )
 
 
@@ -138,7 +144,11 @@ class WindowResult:
     Times are seconds on the engine's clock (from the input's first frame). ``breathing``
     and the amplitude fields come from ``rrmon.breathing`` (signal units: block intensity);
     ``events`` are the apnea/hypopnea events this window confirmed or ended;
-    ``person_id`` is the person's identity with ``--people all`` (None for the single
+    The ``motion_*`` fields are the camera's own motion at the chest over the window
+    (``MotionCheck``; None without a measurement): rms displacement, rotation and
+    zoom ranges, the fit's residual, the motion's dominant frequency and the share of
+    the chest's in-band power it explained; ``camera_moving`` whether it counted as
+    moving. ``person_id`` is the person's identity with ``--people all`` (None for the single
     subject: the report's windows stay as they were). ``trace_t``,
     ``trace_y`` are the newest stretch of the breathing signal in its own units at
     ``TRACE_FS`` (for figures; never written to reports).
@@ -162,6 +172,13 @@ class WindowResult:
     noise_floor: float | None = None
     amplitude_ratio: float | None = None
     snr: float | None = None
+    camera_moving: bool | None = None
+    motion_rms_px: float | None = None
+    motion_rotation_deg: float | None = None
+    motion_scale_pct: float | None = None
+    motion_residual_px: float | None = None
+    motion_hz: float | None = None
+    motion_explained: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -197,6 +214,13 @@ class WindowResult:
             "noise_floor": _sig(self.noise_floor),
             "amplitude_ratio": rounded(self.amplitude_ratio, 4),
             "snr": _sig(self.snr),
+            "camera_moving": self.camera_moving,
+            "motion_rms_px": rounded(self.motion_rms_px, 3),
+            "motion_rotation_deg": rounded(self.motion_rotation_deg, 3),
+            "motion_scale_pct": rounded(self.motion_scale_pct, 3),
+            "motion_residual_px": rounded(self.motion_residual_px, 3),
+            "motion_hz": rounded(self.motion_hz, 3),
+            "motion_explained": rounded(self.motion_explained, 4),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
@@ -252,6 +276,7 @@ def analyse_window(
     roi_px: int | None = None,
     index: int = 0,
     whole_trace: bool = True,
+    motion: EgoMotionSummary | None = None,
 ) -> tuple[WindowResult, WindowHistory]:
     """Judge the window ``[start, end]`` and estimate its rate (paper §III-C…E).
 
@@ -272,6 +297,9 @@ def analyse_window(
     index : the window's number, carried into the result.
     whole_trace : keep the whole window in the figure trace (the first window of a
         run), or only its newest step.
+    motion : the camera's own motion at the chest over the same samples
+        (``rrmon.egomotion.summarise``), or None for a camera taken as still: a moving
+        window is cleaned of it and judged by ``motion_gate``.
 
     Returns the window and the history for the next window.
 
@@ -304,11 +332,18 @@ def analyse_window(
         if method.background_components > 0:
             ref = bandpass(ru, fps, method.band_bpm, method.filter_order)[-n_win:]
             filt = remove_common(filt, ref, method.background_components)
+    mc = motion_check(motion, start, end, method.ego) if motion is not None else None
+    raw = filt
+    if mc is not None and mc.moving:
+        filt = compensate_motion(filt, motion, fps, t_first, end, method)
     if method.selection == "periodicity":
         top = top_k_by_periodicity(filt, fps, method.band_bpm, method.top_k, method.welch_segment_s)
     else:
         top = top_k_by_energy(filt, method.top_k)
     strong = filt[:, top]
+    if mc is not None and mc.moving:
+        share = explained_share(raw[:, top], strong, fps, method.band_bpm, method.welch_segment_s)
+        mc = dataclasses.replace(mc, explained=share)
     v = judge(strong, fps, method, history.rates)
     amp = measure_amplitude(
         grid_t,
@@ -359,7 +394,167 @@ def analyse_window(
         trace_t=trace_t,
         trace_y=trace_y,
     )
+    if mc is not None:
+        return with_motion(result, history, WindowHistory(rates, breathing), mc, method.ego)
     return result, WindowHistory(rates=rates, breathing=breathing)
+
+
+@dataclass(frozen=True, slots=True)
+class MotionCheck:
+    """The camera's motion at the chest over one window (``rrmon.egomotion``).
+
+    ``moving``: its rms displacement ``rms_px`` exceeds ``ego.moving_fraction`` of the
+    frame width; ``rotation_deg`` and ``scale_pct`` are the ranges of its rotation and
+    zoom, ``residual_px`` the similarity fit's median residual, ``hz`` the dominant
+    frequency of the displacement, ``lost`` the share of frames without an estimate and
+    ``explained`` (moving windows only) the share of the selected chest blocks' in-band
+    power that the camera's motion accounted for.
+    """
+
+    moving: bool
+    rms_px: float
+    rotation_deg: float
+    scale_pct: float
+    residual_px: float | None
+    hz: float | None
+    lost: float
+    explained: float | None = None
+
+
+def motion_check(
+    motion: EgoMotionSummary, start: float, end: float, cfg: EgoMotionConfig
+) -> MotionCheck:
+    """Summarise the camera's motion inside ``[start, end]``; moving or not."""
+    w = motion.within(start, end)
+    rms = w.rms_px
+    return MotionCheck(
+        moving=rms > cfg.moving_fraction * motion.width_px,
+        rms_px=rms,
+        rotation_deg=w.rotation_range_deg,
+        scale_pct=w.scale_change_pct,
+        residual_px=w.median_residual_px,
+        hz=w.dominant_hz(),
+        lost=w.lost,
+    )
+
+
+def compensate_motion(
+    filt: np.ndarray,
+    motion: EgoMotionSummary,
+    fs: float,
+    t_first: float,
+    end: float,
+    method: WindowMethod,
+) -> np.ndarray:
+    """The band-passed chest signals ``filt`` without what the camera's motion explains.
+
+    The chest's displacement by the camera (x and y), resampled and band-passed exactly
+    as the chest was, is fitted out of each block (``rrmon.filtering.remove_common``):
+    a block's intensity or motion follows a small displacement linearly, with a gain of
+    its own (its gradient; for a subject nearer than the scene, the parallax), so one
+    least-squares fit per block removes the camera's motion whatever its frequency —
+    a gait's in-band irregularity and subharmonics included — as far as it is linear.
+    """
+    if motion.t.size < 2:
+        return filt
+    _, d = resample_uniform(motion.t, motion.shift, fs, t_first, end)
+    reg = bandpass(d, fs, method.band_bpm, method.filter_order)[-filt.shape[0] :]
+    return remove_common(filt, reg, reg.shape[1])
+
+
+def explained_share(
+    before: np.ndarray,
+    after: np.ndarray,
+    fs: float,
+    band_bpm: tuple[float, float],
+    segment_s: float,
+) -> float:
+    """Share of the in-band power of ``before`` (n, k) that its cleaning removed (0–1).
+
+    Read from Welch spectra (Hann segments of ``segment_s``), not from the samples: a
+    zero-phase filter's edge leaves a strong out-of-band motion (a 2 Hz gait) a transient
+    at the window's end that the fit removes exactly (it is linear) and that should not
+    count as camera motion in the band.
+    """
+    n = before.shape[0]
+    nper = max(8, min(n, int(round(segment_s * fs))))
+    f, p = signal.welch(np.concatenate([before - after, after], 1), fs=fs, nperseg=nper, axis=0)
+    lo, hi = band_edges_hz(band_bpm, fs)
+    inb = (f >= lo) & (f <= hi)
+    k = before.shape[1]
+    removed, left = float(p[inb, :k].sum()), float(p[inb, k:].sum())
+    return 0.0 if removed + left <= 0 else removed / (removed + left)
+
+
+def motion_gate(check: MotionCheck, cfg: EgoMotionConfig) -> Reason | None:
+    """``camera_motion`` where the compensation cannot vouch for the chest signal.
+
+    While the camera moves, a window gives no rate where the camera's motion explained
+    at least ``max_explained`` of the selected chest blocks' in-band power (what is
+    left is as much the camera's non-linear remainder as the chest's), or where more
+    than ``max_lost`` of its frames have no motion estimate (their motion could not be
+    removed). With two regressors in a 15 s window of a 0.45 Hz band (about 13 degrees
+    of freedom) chance alone explains ~15 % of a chest that the camera does not move,
+    and more than half in ~2 % of windows.
+    """
+    if not check.moving:
+        return None
+    if (check.explained or 0.0) >= cfg.max_explained or check.lost > cfg.max_lost:
+        return Reason.CAMERA_MOTION
+    return None
+
+
+_BREATHING_REASONS = (
+    Reason.APNEA,
+    Reason.APNEA_ONSET,
+    Reason.BREATHING_RESUMED,
+    Reason.BREATHING_ABSENT,
+    Reason.REDUCED,
+)
+
+
+def with_motion(
+    result: WindowResult,
+    before: WindowHistory,
+    after: WindowHistory,
+    check: MotionCheck,
+    cfg: EgoMotionConfig,
+) -> tuple[WindowResult, WindowHistory]:
+    """The window with its motion fields and the gate applied, and the next history.
+
+    A moving window never concludes ``absent`` or an apnea (the camera moved the chest
+    signal's amplitude): its breathing verdict is ``unknown`` unless it is ``present``,
+    breathing reasons become ``camera_motion``, and the breathing baseline and events
+    stay as they were before it. One that ``motion_gate`` blocks gives no rate either.
+    """
+    fields = dict(
+        camera_moving=check.moving,
+        motion_rms_px=check.rms_px,
+        motion_rotation_deg=check.rotation_deg,
+        motion_scale_pct=check.scale_pct,
+        motion_residual_px=check.residual_px,
+        motion_hz=check.hz,
+        motion_explained=check.explained,
+    )
+    if not check.moving:
+        return dataclasses.replace(result, **fields), after
+    blocked = motion_gate(check, cfg) is not None
+    reason = result.reason
+    if blocked or reason in _BREATHING_REASONS:
+        reason = Reason.CAMERA_MOTION
+    accepted = result.accepted and not blocked
+    moved = dataclasses.replace(
+        result,
+        **fields,
+        accepted=accepted,
+        rr_bpm=result.rr_bpm if accepted else None,
+        harmonic_correction=result.harmonic_correction if accepted else "",
+        reason=reason,
+        breathing=result.breathing if result.breathing == PRESENT and not blocked else UNKNOWN,
+        events=(),
+    )
+    rates = after.rates if accepted else before.rates
+    return moved, WindowHistory(rates=rates, breathing=before.breathing)
 
 
 @dataclass(frozen=True, slots=True)
