@@ -34,7 +34,7 @@ def warped(img: np.ndarray, dx: float, dy: float, rot: float, scale: float) -> n
 def measured(dx: float, dy: float, rot: float, scale: float, people=()):
     img = texture()
     tracker = EgoTracker(width_px=320)
-    assert not tracker.step(ArrayFrame(0.0, img), list(people)).ok
+    assert tracker.step(ArrayFrame(0.0, img), list(people)).method == "reference"
     return tracker.step(ArrayFrame(0.1, warped(img, dx, dy, rot, scale)), list(people))
 
 
@@ -112,7 +112,16 @@ def summary(t: np.ndarray, shift: np.ndarray):
 
     n = t.size
     return EgoMotionSummary(
-        t, shift, np.zeros(n), np.ones(n), np.ones(n, bool), np.full(n, 0.05), 60.0, 640
+        t,
+        shift,
+        np.zeros(n),
+        np.ones(n),
+        np.ones(n, bool),
+        np.full(n, 0.05),
+        60.0,
+        640,
+        shift,
+        np.zeros(n, bool),
     )
 
 

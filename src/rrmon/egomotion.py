@@ -42,7 +42,7 @@ REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this s
 REKEY_SCALE = 0.06  # ... or this relative scale change, ...
 REKEY_DEG = 4.0  # ... or this rotation, ...
 REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
-FEATURES, PHASE, NONE = "features", "phase", "none"
+FEATURES, PHASE, REFERENCE, NONE = "features", "phase", "reference", "none"
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,7 +52,8 @@ class Similarity:
     ``p' = c + scale·R(rotation)·(p − c) + (dx, dy)`` with ``c`` the frame centre;
     ``inliers`` the corners that agree with it, ``residual_px`` their median distance
     from it (full-frame px), ``method`` how it was measured (``features``, ``phase``,
-    or ``none``: no estimate, the identity).
+    ``reference`` for the first frame, which is the identity by definition, or
+    ``none``: no estimate, the identity).
     """
 
     dx: float = 0.0
@@ -219,15 +220,16 @@ class EgoTracker:
 
     def step(self, frame: Frame, people: list[Box]) -> Similarity:
         """Measure the motion from the previous frame to ``frame``; ``people`` are boxes to
-        leave out (full-frame px). The first frame, and a frame that gives no estimate,
-        leave ``pose`` as it was (``Similarity.ok`` False)."""
+        leave out (full-frame px). The first frame is the reference (the identity); a
+        frame that gives no estimate leaves ``pose`` as it was (``Similarity.ok`` False)."""
         gray, scale = small_gray(frame, self.width_px)
         mask = scene_mask(gray.shape, people, scale, self.margin)
         h, w = frame.shape
         if self._key is None or self._key.shape != gray.shape:
             self._centre, self._scale = ((w - 1) / 2.0, (h - 1) / 2.0), scale
             self._rekey(gray, mask, np.eye(3))
-            return Similarity()
+            self.last = Similarity(method=REFERENCE)
+            return self.last
         rel = self._measure(gray, mask)  # key → current
         if not rel.ok:
             self.last = rel
@@ -293,7 +295,10 @@ class EgoMotionSummary:
     camera's rotation and zoom, all relative to the span's first frame; ``ok`` (n,)
     whether the frame's motion was measured; ``residual_px`` (n,) the fit's median
     residual; ``radius_px`` half the chest ROI's diagonal (how far rotation and zoom
-    move its edge); ``width_px`` the frame's width.
+    move its edge); ``width_px`` the frame's width; ``remainder`` (n, 2) the part of
+    the displacement that the block sampling did not follow (its whole-pixel shift,
+    ``rrmon.extract.sample_frame``), which is what the chest signals still carry;
+    ``followed`` (n,) whether the blocks were shifted at that sample.
     """
 
     t: np.ndarray
@@ -304,13 +309,16 @@ class EgoMotionSummary:
     residual_px: np.ndarray
     radius_px: float
     width_px: int
+    remainder: np.ndarray
+    followed: np.ndarray
 
     def within(self, start: float, end: float) -> EgoMotionSummary:
         """The samples inside ``[start, end]``."""
         k = (self.t >= start - 1e-9) & (self.t <= end + 1e-9)
         return EgoMotionSummary(
             self.t[k], self.shift[k], self.rotation_deg[k], self.scale[k], self.ok[k],
-            self.residual_px[k], self.radius_px, self.width_px,
+            self.residual_px[k], self.radius_px, self.width_px, self.remainder[k],
+            self.followed[k],
         )  # fmt: skip
 
     @property
@@ -366,23 +374,28 @@ class EgoMotionSummary:
 
 def summarise(
     t: np.ndarray, poses: np.ndarray, ok: np.ndarray, residual_px: np.ndarray,
-    chest: Box, width_px: int, centre: tuple[float, float],
+    chest: Box, width_px: int, centre: tuple[float, float], remainder: np.ndarray | None = None,
+    followed: np.ndarray | None = None,
 ) -> EgoMotionSummary:  # fmt: skip
     """The camera's motion at the chest ``chest`` from cumulative poses (n, 3, 3).
 
     Each frame's pose relative to the first, ``poses[k] · poses[0]⁻¹``, moves the chest's
     centre by ``shift``; its rotation and zoom are read about the frame ``centre``.
+    ``remainder`` (n, 2) is what the block sampling did not follow (default: all of it)
+    and ``followed`` (n,) whether it shifted the blocks (default: never).
     """
     x0, y0, x1, y1 = chest
     c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
     if len(poses) == 0:
-        e = np.zeros(0)
-        return EgoMotionSummary(e, np.zeros((0, 2)), e, e, e.astype(bool), e, 0.0, width_px)
+        e, e2 = np.zeros(0), np.zeros((0, 2))
+        return EgoMotionSummary(e, e2, e, e, e.astype(bool), e, 0.0, width_px, e2, e.astype(bool))
     rel = poses @ np.linalg.inv(poses[0])
     shift = (rel @ c)[:, :2] - c[:2]
     parts = np.array([decompose(m, centre) for m in rel])
     radius = 0.5 * math.hypot(x1 - x0, y1 - y0)
+    rem = shift if remainder is None else np.asarray(remainder, float)
+    follow = np.zeros(len(t), bool) if followed is None else np.asarray(followed, bool)
     return EgoMotionSummary(
         np.asarray(t, float), shift, parts[:, 2], parts[:, 3], np.asarray(ok, bool),
-        np.asarray(residual_px, float), radius, width_px,
+        np.asarray(residual_px, float), radius, width_px, rem, follow,
     )  # fmt: skip

@@ -5,10 +5,13 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
 1. every frame: the source's timestamp becomes engine time (``Clock``); the first
    ``discard_frames`` frames (at most ``discard_max_s`` seconds) are skipped (§III-C);
    the first kept frame gives the brightness B (§III-A);
-2. every frame: the ``Tracker`` detects or re-detects the subject when due (§III-B) and
-   the subject's block means become one sample row of a bounded buffer;
+2. every frame: the ``Tracker`` detects or re-detects the subject when due (§III-B); the
+   camera's own motion is measured outside the people (``rrmon.egomotion``, beyond the
+   paper), the chest blocks follow it by whole pixels, and the subject's block means
+   become one sample row of a bounded buffer, with the camera's pose;
 3. every ``step_s``: ``rrmon.window.analyse_window`` judges the last ``window_s`` seconds
-   (with ``history_s`` before them), given the rates of the last accepted windows.
+   (with ``history_s`` before them), given the rates of the last accepted windows and
+   the camera's motion at the chest over them.
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
@@ -29,6 +32,7 @@ import numpy as np
 
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile
+from rrmon.egomotion import EgoTracker, decompose, summarise
 from rrmon.extract import channel_for
 from rrmon.frames import Box, Frame
 from rrmon.pose import PoseEstimator
@@ -82,22 +86,54 @@ class Clock:
 
 @dataclass
 class Series:
-    """One subject's bounded sample buffer and what its next window needs from the past."""
+    """One subject's bounded sample buffer and what its next window needs from the past.
+
+    With the camera's motion measured, each sample also keeps the camera's pose
+    (``rrmon.egomotion.EgoTracker.pose``), whether it was measured, the fit's residual,
+    the displacement at the chest that the signals still carry and whether the blocks
+    were shifted to follow the camera.
+    """
 
     t: list[float] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
     history: WindowHistory = field(default_factory=WindowHistory)
     analysed: int = 0  # windows analysed so far (the first keeps its whole trace)
+    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool]] = field(default_factory=list)
 
-    def add(self, t: float, row: np.ndarray) -> None:
+    def add(self, t: float, row: np.ndarray, ego=None) -> None:
         self.t.append(t)
         self.x.append(row)
+        if ego is not None:
+            self.ego.append(ego)
 
     def trim(self, keep_from: float) -> None:
         """Drop the samples before ``keep_from`` (no later window needs them)."""
         i = bisect.bisect_left(self.t, keep_from)
         if i:
-            del self.t[:i], self.x[:i]
+            del self.t[:i], self.x[:i], self.ego[:i]
+
+
+def _whole(u: np.ndarray) -> np.ndarray:
+    """Whole pixels the blocks follow a displacement ``u`` by: none below ``FOLLOW_PX``
+    (a standing robot's vibration, ~0.5 px rms at 1080p, never shifts them, so a still
+    camera's signals are sampled exactly as without ego-motion), rounded above."""
+    return np.where(np.abs(u) >= FOLLOW_PX, np.rint(u), 0.0).astype(np.int64)
+
+
+@dataclass
+class _Anchor:
+    """Where a subject's blocks were set: the ROI, the camera's pose then, and the offset
+    that keeps the remainder continuous when the ROI is set again."""
+
+    roi: Box
+    pose: np.ndarray
+    carry: np.ndarray  # (2,) px added to the remainder from this ROI on
+    last: np.ndarray  # (2,) the last remainder, before the carry
+
+
+FOLLOW_PX = 1.5  # blocks follow the camera once it moved them this far (a still one never)
+REFRAME_SCALE = 0.1  # the ROI is redrawn when the camera zoomed by more than this...
+REFRAME_DEG = 3.0  # ... or turned by more than this since it was set
 
 
 class Engine:
@@ -137,6 +173,10 @@ class Engine:
         self._dt: deque[float] = deque(maxlen=_DT_SAMPLES)  # recent sample times
         self._next_window = 0
         self.on_sample: Callable[[float, np.ndarray], None] | None = None  # taps every row
+        e = profile.ego
+        self.ego = EgoTracker(e.width_px, e.max_features, e.mask_margin) if e.enabled else None
+        self._anchors: dict[int, _Anchor] = {}  # by id() of each tracked subject
+        self._block_motion = profile.signal.measure[modality] == "motion"
 
     @property
     def subject(self) -> Subject | None:
@@ -163,21 +203,97 @@ class Engine:
             self._warn(f"frame size changed to {frame.shape} at t={t:.2f} s; frame skipped")
             return []
         primary = self.tracker.observe(frame, t, self.channel)
+        moved = self._egomotion(frame, t)
         with self.timer.stage("signal"):
             for subject in self.tracker.subjects():
-                row = subject.sample(frame, self.channel)
+                shift, back, ego = self._follow(subject, t, moved)
+                row = subject.sample(frame, self.channel, shift, back)
                 if row is None:
                     continue
                 if not np.isfinite(row).all():
                     self.frames_dropped += subject is primary
                     self._warn("frames whose chest blocks held only non-finite pixels dropped")
                     continue
-                self._series.setdefault(id(subject), Series()).add(t, row)
+                self._series.setdefault(id(subject), Series()).add(t, row, ego)
                 if subject is primary:
                     self._dt.append(t)
                     if self.on_sample is not None:
                         self.on_sample(t, row)
         return self._due_windows(t)
+
+    def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float] | None:
+        """Measure the camera's motion up to ``frame`` outside everyone's boxes: whether it
+        was measured and the fit's residual; None without ego-motion."""
+        if self.ego is None:
+            return None
+        boxes = []
+        for subject in self.tracker.subjects():
+            rec = subject.record
+            people = rec.people or ([rec.person] if rec.person is not None else [])
+            boxes += [tuple(int(round(v)) for v in p.box) for p in people]
+            if subject.roi is not None:
+                boxes.append(subject.roi)
+        with self.timer.stage("egomotion"):
+            m = self.ego.step(frame, boxes)
+        return m.ok, m.residual_px
+
+    def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
+        """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
+        ROI was set (the chest's, one for all its blocks; the background's, one per
+        block), and the sample's ego record: pose, measured, residual and remainder.
+
+        The remainder is the chest's displacement by the camera that its signals still
+        carry: what the shift did not follow for block means, all of it for block
+        motion (``BlockMotion`` adds the shift back, so its positions stay smooth).
+        Where the camera zoomed or turned too far for a shift (``REFRAME_SCALE``,
+        ``REFRAME_DEG``), the ROI is redrawn where the camera's motion has carried it
+        (the series continues without a step, ``Subject.set_roi``); re-detection every
+        ``pose.redetect_s`` places it anew in any case.
+        """
+        if moved is None or self.ego is None or subject.roi is None:
+            return (0, 0), (0, 0), None
+        pose = self.ego.pose.copy()
+        a = self._anchors.get(id(subject))
+        if a is None or a.roi != subject.roi:
+            carry = np.zeros(2) if a is None else a.carry + a.last
+            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros(2))
+        rel = pose @ np.linalg.inv(a.pose)
+        _, _, rot, scale = decompose(rel, (0.0, 0.0))
+        if abs(scale - 1.0) > REFRAME_SCALE or abs(rot) > REFRAME_DEG:
+            self._reframe(subject, rel, t)
+            return self._follow(subject, t, moved)
+        x0, y0, x1, y1 = a.roi
+        c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
+        u = (rel @ c)[:2] - c[:2]
+        kc = _whole(u)
+        k = (int(kc[0]), int(kc[1]))
+        a.last = u if self._block_motion else u - kc
+        back: np.ndarray | tuple[int, int] = (0, 0)
+        grid = subject.background
+        if grid is not None:
+            at = np.column_stack([grid.centres, np.ones(grid.size)])
+            back = _whole(at @ rel[:2].T - grid.centres)
+        followed = bool(kc.any()) or bool(np.any(back))
+        return k, back, (pose, moved[0], moved[1], a.last + a.carry, followed)
+
+    def _reframe(self, subject: Subject, rel: np.ndarray, t: float) -> None:
+        """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` moved it."""
+        assert subject.roi is not None and self.shape is not None
+        h, w = self.shape
+
+        def moved(box) -> Box:
+            x0, y0, x1, y1 = box
+            c = rel @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
+            s = float(np.hypot(rel[0, 0], rel[1, 0]))
+            hw, hh = s * (x1 - x0) / 2.0, s * (y1 - y0) / 2.0
+            return (
+                int(np.clip(round(c[0] - hw), 0, w - 1)), int(np.clip(round(c[1] - hh), 0, h - 1)),
+                int(np.clip(round(c[0] + hw), 1, w)), int(np.clip(round(c[1] + hh), 1, h)),
+            )  # fmt: skip
+
+        person = subject.record.person
+        person_box = moved(person.box) if person is not None else moved(subject.roi)
+        subject.set_roi(moved(subject.roi), t, person_box=person_box)
 
     def _discarding(self, t: float) -> bool:
         """Whether a frame at ``t`` falls in the paper's discarded start (§III-C).
@@ -255,6 +371,16 @@ class Engine:
             w = WindowResult.rejected(k, start, end, reason, fps)
             return replace(w, person_id=subject.track_id)
         x = np.asarray(series.x)
+        motion = None
+        if self.ego is not None and len(series.ego) == len(series.t) and subject.roi is not None:
+            assert self.shape is not None
+            poses, ok, res, rem, followed = zip(*series.ego, strict=True)
+            h, wd = self.shape
+            centre = ((wd - 1) / 2.0, (h - 1) / 2.0)
+            motion = summarise(
+                t, np.asarray(poses), np.asarray(ok), np.asarray(res), subject.roi, wd, centre,
+                remainder=np.asarray(rem), followed=np.asarray(followed),
+            )  # fmt: skip
         w, series.history = analyse_window(
             t,
             x[:, : subject.n_chest],
@@ -266,6 +392,7 @@ class Engine:
             roi_px=subject.roi_px,
             index=k,
             whole_trace=series.analysed == 0,
+            motion=motion,
         )
         series.analysed += 1
         return replace(w, person_id=subject.track_id)

@@ -146,9 +146,58 @@ def background_grid(
     )
 
 
-def sample_frame(frame: Frame, grid: BlockGrid, channel: Channel) -> np.ndarray:
-    """One sample row of the block signals: each block's mean, one vectorised gather."""
-    return frame.block_means(channel, grid.rows, grid.cols)
+Shift = tuple[int, int] | np.ndarray  # (dx, dy) for every block, or (n, 2) one per block
+
+
+def _per_block(shift: Shift, n: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(shift, dtype=np.int64).reshape(-1, 2), (n, 2))
+
+
+def shifted(grid: BlockGrid, shift: Shift) -> BlockGrid:
+    """``grid`` moved by whole pixels ``shift``, each block kept inside the frame.
+
+    ``shift`` is (dx, dy) for every block or (n, 2), one per block. Made once per grid
+    and shift (the last few are kept), so that a frame's gather reuses its plan
+    (``rrmon.frames``) while the camera holds still.
+    """
+    k = _per_block(shift, grid.size)
+    if not k.any():
+        return grid
+    key = (id(grid), k.tobytes())
+    hit = _SHIFTED.get(key)
+    if hit is not None and hit[0] is grid:
+        return hit[1]
+    h, w = grid.shape
+    b_r, b_c = grid.rows.shape[1], grid.cols.shape[2]
+    top = np.clip(grid.rows[:, 0, 0] + k[:, 1], 0, max(0, h - b_r))
+    left = np.clip(grid.cols[:, 0, 0] + k[:, 0], 0, max(0, w - b_c))
+    moved = BlockGrid(
+        rows=(top[:, None] + np.arange(b_r)[None, :])[:, :, None],
+        cols=(left[:, None] + np.arange(b_c)[None, :])[:, None, :],
+        centres=grid.centres + k,
+        shape=grid.shape,
+    )
+    if len(_SHIFTED) >= 32:
+        _SHIFTED.clear()
+    _SHIFTED[key] = (grid, moved)
+    return moved
+
+
+_SHIFTED: dict[tuple[int, bytes], tuple[BlockGrid, BlockGrid]] = {}
+
+
+def sample_frame(
+    frame: Frame, grid: BlockGrid, channel: Channel, shift: Shift = (0, 0)
+) -> np.ndarray:
+    """One sample row of the block signals: each block's mean, one vectorised gather.
+
+    ``shift`` moves the blocks by whole pixels first (``shifted``): the camera's motion
+    since the ROI was set (``rrmon.egomotion``), so the blocks stay on the chest while
+    the robot moves; the remaining fraction of a pixel is fitted out per window
+    (``rrmon.window.compensate_motion``).
+    """
+    g = shifted(grid, shift)
+    return frame.block_means(channel, g.rows, g.cols)
 
 
 def block_flow(prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
@@ -199,31 +248,54 @@ class BlockMotion:
     def __init__(self) -> None:
         self._index: tuple[np.ndarray, np.ndarray] | None = None
         self._prev: np.ndarray | None = None
+        self._shift = np.zeros((0, 2), np.int64)  # the previous patches' shift per block
         self.position: np.ndarray | None = None
 
     def regrid(self, grid: BlockGrid) -> None:
         """Measure the blocks of ``grid`` from the next frame on."""
         self._index = grid.patch_index()
         self._prev = None
+        self._shift = np.zeros((grid.size, 2), np.int64)
         if self.position is None or self.position.size != grid.size:
             self.position = np.zeros(grid.size)
 
-    def step(self, frame: Frame) -> np.ndarray:
+    def step(self, frame: Frame, shift: Shift = (0, 0)) -> np.ndarray:
         """The blocks' positions after ``frame`` (n,); all NaN for a frame to drop.
 
+        ``shift`` reads the patches that many whole pixels away (``shifted``: the camera's
+        motion), so that each frame's flow is measured on patches that followed the
+        camera and stays a fraction of a pixel; the position adds the shift's change
+        back, so it remains the content's displacement in the frame, camera included,
+        without a step where the shift changes.
         A camera driver's NaN/inf pixels are left out (each takes its block's mean); a
         block with none finite makes the frame unusable, and the next frame is compared
         with the last good one.
         """
         assert self._index is not None and self.position is not None
-        cur = frame.luma_patches(*self._index)
+        k = _per_block(shift, self.position.size)
+        cur = self._patches(frame, k)
+        if cur is None:
+            return np.full(self.position.size, np.nan)
+        if self._prev is not None:
+            moved = k[:, 1] - self._shift[:, 1]
+            self.position = self.position + block_flow(self._prev, cur)[:, 1] + moved
+        self._prev, self._shift = cur, k
+        return self.position.copy()
+
+    def _patches(self, frame: Frame, k: np.ndarray) -> np.ndarray | None:
+        """The patches shifted by ``k`` (n, 2), non-finite pixels filled; None when a
+        block has none."""
+        assert self._index is not None
+        rows, cols = self._index
+        if k.any():
+            h, w = frame.shape
+            rows = np.clip(rows + k[:, 1, None, None], 0, h - 1)
+            cols = np.clip(cols + k[:, 0, None, None], 0, w - 1)
+        cur = frame.luma_patches(rows, cols)
         bad = ~np.isfinite(cur)
         if bad.any():
             if bad.all(axis=(1, 2)).any():
-                return np.full(self.position.size, np.nan)
+                return None
             fill = np.nanmean(np.where(bad, np.nan, cur), axis=(1, 2), keepdims=True)
             cur = np.where(bad, fill, cur)
-        if self._prev is not None:
-            self.position = self.position + block_flow(self._prev, cur)[:, 1]
-        self._prev = cur
-        return self.position.copy()
+        return cur

@@ -324,24 +324,28 @@ def analyse_window(
     t_first = end - (ts[-1] - ts[0])
     grid_t, xu = resample_uniform(ts, x[seg], fps, t_first, end)
     n_win = int(round(method.window_s * fps)) + 1
-    filt = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
+    mc = motion_check(motion, start, end, method.ego) if motion is not None else None
+    moving = motion is not None and mc is not None and mc.moving
+    raw = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
+    if moving:
+        regressors = motion_regressors(motion, fps, t_first, end)
+        xu = compensate_motion(xu, regressors)
+    filt = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:] if moving else raw
     grid_t = grid_t[-n_win:]
     ru = None
     if reference is not None:
         _, ru = resample_uniform(ts, reference[seg], fps, t_first, end)
+        if moving:
+            ru = compensate_motion(ru, regressors)
         if method.background_components > 0:
             ref = bandpass(ru, fps, method.band_bpm, method.filter_order)[-n_win:]
             filt = remove_common(filt, ref, method.background_components)
-    mc = motion_check(motion, start, end, method.ego) if motion is not None else None
-    raw = filt
-    if mc is not None and mc.moving:
-        filt = compensate_motion(filt, motion, fps, t_first, end, method)
     if method.selection == "periodicity":
         top = top_k_by_periodicity(filt, fps, method.band_bpm, method.top_k, method.welch_segment_s)
     else:
         top = top_k_by_energy(filt, method.top_k)
     strong = filt[:, top]
-    if mc is not None and mc.moving:
+    if moving and mc is not None:
         share = explained_share(raw[:, top], strong, fps, method.band_bpm, method.welch_segment_s)
         mc = dataclasses.replace(mc, explained=share)
     v = judge(strong, fps, method, history.rates)
@@ -404,9 +408,11 @@ class MotionCheck:
     """The camera's motion at the chest over one window (``rrmon.egomotion``).
 
     ``moving``: its rms displacement ``rms_px`` exceeds ``ego.moving_fraction`` of the
-    frame width; ``rotation_deg`` and ``scale_pct`` are the ranges of its rotation and
-    zoom, ``residual_px`` the similarity fit's median residual, ``hz`` the dominant
-    frequency of the displacement, ``lost`` the share of frames without an estimate and
+    frame width, or the blocks were shifted to follow it during the samples the window
+    filters (their signals then carry the shift's steps, which only the fit removes);
+    ``rotation_deg`` and ``scale_pct`` are the ranges of its rotation and zoom,
+    ``residual_px`` the similarity fit's median residual, ``hz`` the dominant frequency
+    of the displacement, ``lost`` the share of frames without an estimate and
     ``explained`` (moving windows only) the share of the selected chest blocks' in-band
     power that the camera's motion accounted for.
     """
@@ -428,7 +434,7 @@ def motion_check(
     w = motion.within(start, end)
     rms = w.rms_px
     return MotionCheck(
-        moving=rms > cfg.moving_fraction * motion.width_px,
+        moving=rms > cfg.moving_fraction * motion.width_px or bool(motion.followed.any()),
         rms_px=rms,
         rotation_deg=w.rotation_range_deg,
         scale_pct=w.scale_change_pct,
@@ -438,28 +444,36 @@ def motion_check(
     )
 
 
-def compensate_motion(
-    filt: np.ndarray,
-    motion: EgoMotionSummary,
-    fs: float,
-    t_first: float,
-    end: float,
-    method: WindowMethod,
+def motion_regressors(
+    motion: EgoMotionSummary, fs: float, t_first: float, end: float
 ) -> np.ndarray:
-    """The band-passed chest signals ``filt`` without what the camera's motion explains.
-
-    The chest's displacement by the camera (x and y), resampled and band-passed exactly
-    as the chest was, is fitted out of each block (``rrmon.filtering.remove_common``):
-    a block's intensity or motion follows a small displacement linearly, with a gain of
-    its own (its gradient; for a subject nearer than the scene, the parallax), so one
-    least-squares fit per block removes the camera's motion whatever its frequency —
-    a gait's in-band irregularity and subharmonics included — as far as it is linear.
-    """
+    """The camera's motion on a window's uniform grid (``resample_uniform``): the chest's
+    displacement that the blocks' whole-pixel shift did not follow (x, y), the rotation
+    and the zoom, one column each."""
+    cols = np.column_stack([motion.remainder, motion.rotation_deg, motion.scale])
     if motion.t.size < 2:
-        return filt
-    _, d = resample_uniform(motion.t, motion.shift, fs, t_first, end)
-    reg = bandpass(d, fs, method.band_bpm, method.filter_order)[-filt.shape[0] :]
-    return remove_common(filt, reg, reg.shape[1])
+        n = int(np.floor((end - t_first) * fs * (1 + 1e-6))) + 1
+        return np.zeros((n, cols.shape[1]))
+    return resample_uniform(motion.t, cols, fs, t_first, end)[1]
+
+
+def compensate_motion(x: np.ndarray, regressors: np.ndarray) -> np.ndarray:
+    """The block signals ``x`` (N, c) without what the camera's motion explains.
+
+    A block's intensity, or its measured displacement, follows a small displacement of
+    the picture linearly, with a gain of its own (its gradient; its distance from the
+    chest's centre for a rotation or zoom; for a subject nearer than the scene, the
+    parallax), so one least-squares fit per block on the motion's ``regressors`` (N, m)
+    (``motion_regressors``), both detrended, removes the camera's motion at every
+    frequency (``rrmon.filtering.remove_common`` with every regressor as a mode): the
+    gait, its footfall jolts, and their in-band irregularity and subharmonics, as far as
+    they act linearly. At every frequency, not only in the band: the noise floor is read
+    above the band (``rrmon.breathing``), where a gait's harmonics would otherwise pass
+    for sensor noise. Over a window's N samples of the whole bandwidth, the fit takes
+    about m/N of a signal the camera does not move.
+    """
+    xd = signal.detrend(x, axis=0)
+    return remove_common(xd, signal.detrend(regressors, axis=0), regressors.shape[1])
 
 
 def explained_share(

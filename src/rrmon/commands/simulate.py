@@ -6,6 +6,10 @@ per-person lists say otherwise (``--person-rates 10,18,28`` or
 ``--person-breathing steady:10,steady:18,paper``, ``--person-distances 2,4,6``,
 ``--person-poses standing,seated,lying``; an empty entry, ``2,,6``, is drawn). A
 list alone sets the number of people.
+
+``--robot-motion trot|approach|wheeled|pan|none`` moves the camera as the robot does
+(``rrmon.simulate.robot``; ``--approach-to``, ``--approach-start``, ``--robot-speed``
+for an approach); the per-frame truth goes to the sidecar's ``robot_motion``.
 """
 
 from __future__ import annotations
@@ -144,9 +148,18 @@ def simulate_command(
     person_poses: str | None = typer.Option(
         None, help="pose of each person, e.g. standing,seated,lying"
     ),
+    robot_motion: str = typer.Option(
+        "none", help="the robot's own motion: none | trot | approach | wheeled | pan"
+    ),
+    approach_to: float = typer.Option(3.0, help="approach: the distance it stops at (m)"),
+    approach_start: float = typer.Option(10.0, help="approach: the second it sets off"),
+    robot_speed: float | None = typer.Option(
+        None, help="approach: speed in m/s (default: the platform's)"
+    ),
 ) -> None:
     """Render breathing people as seen by a robot camera; truth goes to OUT.json."""
     from rrmon.simulate import crowd_scenario, simulate, simulate_multi
+    from rrmon.simulate.robot import RobotMotion
 
     n, lists = _people(people, person_breathing, person_rates, person_distances, person_poses)
     scenario = crowd_scenario(
@@ -168,6 +181,7 @@ def simulate_command(
         head=head,
         cover=cover,
         sway=sway,
+        robot=RobotMotion(robot_motion.strip().lower(), approach_to, approach_start, robot_speed),
     )
     inputs = [person, breathing.removeprefix("file:") if breathing.startswith("file:") else None]
     if modalities is not None:

@@ -42,6 +42,7 @@ from rrmon.extract import (
     MIN_BACKGROUND_BLOCKS,
     BlockGrid,
     BlockMotion,
+    Shift,
     background_grid,
     chest_grid,
     expand,
@@ -160,6 +161,11 @@ class Subject:
         return self._grid.size if self._grid is not None else 0
 
     @property
+    def background(self) -> BlockGrid | None:
+        """The background blocks (None without enough of them)."""
+        return self._background
+
+    @property
     def roi_px(self) -> int | None:
         """The smaller side of the chest ROI in pixels (None before there is one)."""
         if self.roi is None:
@@ -193,13 +199,17 @@ class Subject:
             if self._background is not None:
                 self._motion[1].regrid(self._background)
 
-    def sample(self, frame: Frame, channel: Channel) -> np.ndarray | None:
+    def sample(
+        self, frame: Frame, channel: Channel, shift: Shift = (0, 0), back_shift: Shift = (0, 0)
+    ) -> np.ndarray | None:
         """One sample row (chest blocks, then background blocks), or None without an ROI.
 
         The blocks' mean ``channel`` (paper §III-C), or with ``signal.measure: motion``
-        their cumulative vertical displacement (``rrmon.extract.BlockMotion``). A row
-        holding non-finite values is returned as it is, for the caller to drop; finite
-        rows are re-anchored after an ROI move.
+        their cumulative vertical displacement (``rrmon.extract.BlockMotion``), the chest
+        blocks moved by the whole pixels ``shift`` and the background's by
+        ``back_shift`` (the camera's motion since the ROI was set, ``rrmon.egomotion``).
+        A row holding non-finite values is returned as it is, for the caller to drop;
+        finite rows are re-anchored after an ROI move.
         """
         if self._grid is None:
             return None
@@ -207,11 +217,11 @@ class Subject:
             # displacements continue across ROI moves by construction (BlockMotion.regrid)
             chest, back = self._motion
             if self._background is None:
-                return chest.step(frame)
-            return np.concatenate([chest.step(frame), back.step(frame)])
-        row = sample_frame(frame, self._grid, channel)
+                return chest.step(frame, shift)
+            return np.concatenate([chest.step(frame, shift), back.step(frame, back_shift)])
+        row = sample_frame(frame, self._grid, channel, shift)
         if self._background is not None:
-            row = np.concatenate([row, sample_frame(frame, self._background, channel)])
+            row = np.concatenate([row, sample_frame(frame, self._background, channel, back_shift)])
         if not np.isfinite(row).all():
             return row
         if self._anchor_pending:

@@ -321,6 +321,7 @@ class Renderer:
         shake: np.ndarray,
         gain: float,
         noise: float,
+        warp: np.ndarray | None = None,
     ) -> np.ndarray:
         """The I420 buffer of one frame (reused between calls: copy to keep it).
 
@@ -328,7 +329,9 @@ class Renderer:
         ``sways_px`` their whole-body shift (dx, dy) in pixels, ``shake`` the platform's
         image shift in pixels at instants across the exposure (K×2, or a single (2,)
         instant; clipped to ±3), ``gain`` the brightness relative to the static layers
-        and ``noise`` the multiplier of the sensor's noise σ.
+        and ``noise`` the multiplier of the sensor's noise σ. ``warp`` (2×3, still view →
+        this frame) moves the whole picture as the robot's own motion does
+        (``rrmon.simulate.robot``), before the sensor's resolution, light and noise.
         """
         samples = np.atleast_2d(np.asarray(shake, dtype=np.float64))
         lim = _PAD - 1.5
@@ -353,6 +356,8 @@ class Renderer:
                             plane, -1, k_uv, dst=self.scratch_uv, borderType=cv2.BORDER_REPLICATE
                         )
                         plane[:] = self.scratch_uv
+        if warp is not None:
+            self._warp(warp)
         # the brightness tables stay in float until the noise is added: a sensor quantises
         # after its noise, so a slow gain change dithers smoothly instead of stepping
         if self.color:
@@ -369,6 +374,24 @@ class Renderer:
             luma = _f32(16.0 + self.levels * gain * (219.0 / 255.0))
             self._noise(self.y, luma, self.sigma_y, noise)
         return self.buf
+
+    def _warp(self, m: np.ndarray) -> None:
+        """Apply the similarity ``m`` (2×3, full-resolution pixels) to every plane; the
+        picture's edge is mirrored where the motion uncovers it."""
+        h, w = self.y.shape
+        flags, border = cv2.INTER_LINEAR, cv2.BORDER_REFLECT
+        cv2.warpAffine(self.y, m, (w, h), dst=self.scratch, flags=flags, borderMode=border)
+        self.y[:] = self.scratch
+        if self.color:
+            # a half-resolution sample p sits at full-resolution 2p + ½
+            a = m[:, :2]
+            half = np.hstack([a, ((m[:, 2] + a @ (0.5, 0.5) - 0.5) / 2.0)[:, None]])
+            for plane in (self.u, self.v):
+                cv2.warpAffine(
+                    plane, half, plane.shape[::-1], dst=self.scratch_uv, flags=flags,
+                    borderMode=border,
+                )  # fmt: skip
+                plane[:] = self.scratch_uv
 
 
 def _chroma(i420: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:

@@ -24,7 +24,11 @@ Sidecar (``OUT.json``), all coordinates in frame pixels (x0, y0, x1, y1 exclusiv
   subject, box, torso_box, chest_box, keypoints, keypoints_visible, px_per_mm,
   shoulder_hip_px, breathing, truth: {breathing, expected_rr_bpm, rate_bpm, phase,
   max_rise_mm}, motion: {heart_bpm, cardiac_mm, sway_rms_mm}}``;
-* ``light``: environment, lux, mean noise σ, exposure, per-second brightness.
+* ``light``: environment, lux, mean noise σ, exposure, per-second brightness;
+* ``robot_motion`` (with ``Scenario.robot`` other than ``none``): the kind, platform,
+  its figures (``rrmon.simulate.robot.Gait``) and the per-frame truth ``frames``
+  (``dx_px``, ``dy_px``, ``rotation_deg``, ``scale``, ``distance_m``, ``moving``); the
+  geometry above is that of the still view, which frame *i* shows moved by its motion.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ from rrmon.simulate.motion import exposed_shake, illumination_drift
 from rrmon.simulate.person import L_HIP, L_SHOULDER, R_HIP, R_SHOULDER, Subject, load_subject
 from rrmon.simulate.physiology import BodyMotion, body_motion
 from rrmon.simulate.render import Renderer
+from rrmon.simulate.robot import PLATFORMS, CameraPath, RobotMotion, camera_path
 from rrmon.simulate.scene import POSES, Placement, place
 from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
 
@@ -95,6 +100,9 @@ class Scenario:
     sway:
         Scale of everyone's postural sway (``rrmon.simulate.physiology``): 1 is the
         documented physiological amount, 0 a body that stands perfectly still.
+    robot:
+        What the robot does (``rrmon.simulate.robot``): ``none`` keeps the camera on a
+        standing robot (vibration only); trot, approach, wheeled or pan move it.
     """
 
     modality: Modality = Modality.RGB
@@ -114,6 +122,7 @@ class Scenario:
     cover: str | None = None
     others: tuple[PersonSpec, ...] = ()
     sway: float = 1.0
+    robot: RobotMotion = RobotMotion()
 
     def validated(self) -> Scenario:
         """This scenario, checked; raises ``UsageError`` with a message for a person."""
@@ -157,6 +166,7 @@ class Scenario:
             raise UsageError(f"at most {MAX_PEOPLE} people in a scene, got {1 + len(self.others)}")
         for other in self.others:
             other.validated(self.duration_s)
+        self.robot.validated(self.distance_m, self.resolved_camera().platform)
         return self
 
     def resolved_camera(self) -> Camera:
@@ -364,6 +374,11 @@ def _render(
         rises.append(rise)
         sways.append(sway)
         reach.append(float(np.abs(rise).max()) * per_mm + float(np.abs(sway).max()) + 1.0)
+    path = camera_path(
+        scenario.robot, camera.platform, times, camera.focal_px, primary.placement.distance_m,
+        scenario.seed,
+    )  # fmt: skip
+    warps = _warps(path, camera.width, camera.height) if scenario.robot.kind != "none" else None
     renderer = Renderer(camera, [a.placement for a in drawn], layers, scenario.seed, reach)
     target = writer_path or out
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -377,6 +392,7 @@ def _render(
                 shake[i],
                 float(gain[i]),
                 float(noise[i]),
+                None if warps is None else warps[i],
             )
             if i % max(1, int(camera.fps)) == 0 or i == n - 1:
                 brightness[i] = (float(buf[:h].mean()) - 16.0) * 255.0 / 219.0
@@ -395,6 +411,7 @@ def _render(
     ]
     scenario_doc = asdict(scenario)
     scenario_doc["others"] = [asdict(o) for o in scenario.others]
+    scenario_doc["robot"] = scenario.robot.kind
     return {
         "generator": "rrmon simulate",
         "simulator_version": SIMULATOR_VERSION,
@@ -445,6 +462,25 @@ def _render(
             "brightness_per_second": per_second_b,
         },
         "render_s": round(elapsed, 3),
+    } | ({} if warps is None else {"robot_motion": _robot_doc(scenario.robot, camera, path)})
+
+
+def _warps(path: CameraPath, width: int, height: int) -> np.ndarray:
+    """(n, 2, 3) similarity of each frame about the image centre (still view → frame)."""
+    c = ((width - 1) / 2.0, (height - 1) / 2.0)
+    th = np.radians(path.rotation_deg)
+    a, b = path.scale * np.cos(th), path.scale * np.sin(th)
+    tx = c[0] + path.dx - a * c[0] + b * c[1]
+    ty = c[1] + path.dy - b * c[0] - a * c[1]
+    return np.stack([np.stack([a, -b, tx], 1), np.stack([b, a, ty], 1)], 1)
+
+
+def _robot_doc(robot: RobotMotion, camera: Camera, path: CameraPath) -> dict[str, Any]:
+    return {
+        **asdict(robot),
+        "platform": camera.platform,
+        "figures": asdict(PLATFORMS[camera.platform]),
+        "frames": path.to_dict(),
     }
 
 

@@ -1,0 +1,221 @@
+"""The robot's own motion, as the camera sees it: gait, approach, wheels, pan (issue 22).
+
+A standing robot only vibrates (``rrmon.simulate.motion``). A robot that walks, drives
+or turns moves its camera by far more, and this module gives that motion per frame with
+its truth, as a similarity of the image about its centre (shift dx, dy in pixels,
+rotation, zoom), applied to the whole rendered frame (``Renderer.render(warp=...)``):
+
+* ``trot``: a quadruped trotting in place. Each step lifts and drops the body (a bob of
+  ``bob_m`` at the step frequency, seen as a shift of ``focal · bob / distance``) and
+  pitches it; the diagonal leg pairs alternate, so the body rolls at half the step
+  frequency; each footfall jolts the camera (a damped ``JOLT_HZ`` ring); the step period
+  wanders by ``irregularity`` (a smoothed random walk of the step frequency), and the
+  stance controller's heading corrections sway the view slowly (``wander_rad``: the
+  only part of a trot inside the respiratory band, 8–35 BPM).
+* ``approach``: the robot trots towards the subject from ``distance_m`` to
+  ``approach_to_m`` at ``speed_m_s``, starting at ``approach_start_s``, then stands
+  still (only the platform vibration remains). The zoom is ``distance_m / d(t)``.
+* ``wheeled``: a wheeled robot driving on rough ground: broadband vibration of
+  ``vibration_rad`` (5–30 Hz) and a slow heading wander.
+* ``pan``: the camera turns slowly side to side and up and down (``pan_deg``,
+  ``tilt_deg``, period ``pan_period_s``), as a pan-tilt unit scanning a scene.
+
+Limits of the model, stated plainly: the scene is a plane (no parallax between the
+subject and the background: the whole frame moves as one) and the approach is a zoom
+of the first frame's view (the image gains no detail as the robot closes in); the
+person's own breathing and sway are rendered at ``distance_m`` and scaled with the
+frame. Platform figures: SPOT's top speed 1.6 m/s (Boston Dynamics' Spot specification
+sheet), Vision 60's 3 m/s (Ghost Robotics' specification) and Husky's 1.0 m/s
+(Clearpath Robotics' Husky datasheet) are published; the step frequency of a trot
+(~2 Hz for SPOT, from published gait observations of medium quadrupeds and SPOT
+videos), the bob, roll, jolt and wander amplitudes are assumptions of plausible order,
+not measurements of these robots.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrmon.errors import UsageError
+
+KINDS = ("none", "trot", "approach", "wheeled", "pan")
+JOLT_HZ = 12.0  # ring of a footfall jolt through the body and camera mount (assumed)
+JOLT_DECAY_S = 0.04  # its decay time (assumed)
+WANDER_BAND_HZ = (0.1, 0.6)  # heading corrections of the stance controller (assumed)
+
+
+@dataclass(frozen=True, slots=True)
+class Gait:
+    """One platform's motion figures (see the module docstring for which are published).
+
+    ``legged``: trots (otherwise it drives on wheels); ``step_hz``: steps per second of a
+    trot; ``bob_m``: peak body lift per step; ``pitch_deg``, ``roll_deg``: peak pitch
+    per step and roll per stride; ``jolt_rad``: peak footfall jolt; ``irregularity``:
+    relative rms wander of the step frequency; ``wander_rad``: rms heading sway in
+    the respiratory band; ``vibration_rad``: rms broadband vibration while driving;
+    ``speed_m_s``: approach speed (half the platform's published top speed or less).
+    """
+
+    legged: bool
+    step_hz: float
+    bob_m: float
+    pitch_deg: float
+    roll_deg: float
+    jolt_rad: float
+    irregularity: float
+    wander_rad: float
+    vibration_rad: float
+    speed_m_s: float
+
+
+PLATFORMS: dict[str, Gait] = {
+    # SPOT: top speed 1.6 m/s (published); trot ~2 Hz, 1 cm bob (assumed)
+    "spot": Gait(True, 2.0, 0.010, 0.4, 0.6, 5e-4, 0.05, 1.0e-3, 0.0, 0.5),
+    # Vision 60: top speed 3 m/s (published); a faster, stiffer trot (assumed)
+    "vision60": Gait(True, 2.5, 0.015, 0.5, 0.8, 8e-4, 0.06, 1.2e-3, 0.0, 0.6),
+    # Husky: wheeled, top speed 1.0 m/s (published); terrain vibration (assumed)
+    "husky": Gait(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.8e-3, 1.0e-3, 0.5),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class RobotMotion:
+    """What the robot does during a simulated session (``Scenario.robot``)."""
+
+    kind: str = "none"
+    approach_to_m: float = 3.0
+    approach_start_s: float = 10.0
+    speed_m_s: float | None = None  # None: the platform's
+    pan_deg: float = 4.0
+    tilt_deg: float = 1.5
+    pan_period_s: float = 30.0
+
+    def validated(self, distance_m: float, platform: str) -> RobotMotion:
+        """This motion, checked against the scene; raises ``UsageError``."""
+        if self.kind not in KINDS:
+            raise UsageError(f"--robot-motion must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        gait = PLATFORMS[platform]
+        if self.kind == "trot" and not gait.legged:
+            raise UsageError(f"--robot-motion trot needs a legged robot; {platform} has wheels")
+        if self.kind == "wheeled" and gait.legged:
+            raise UsageError(f"--robot-motion wheeled needs a wheeled robot, not {platform}")
+        if self.kind == "approach" and not 1.0 <= self.approach_to_m < distance_m:
+            raise UsageError(
+                f"--approach-to must be at least 1 m and nearer than --distance "
+                f"({distance_m:g} m), got {self.approach_to_m:g}"
+            )
+        if self.speed_m_s is not None and not 0.05 <= self.speed_m_s <= 3.0:
+            raise UsageError(f"--robot-speed must be 0.05–3 m/s, got {self.speed_m_s:g}")
+        return self
+
+
+@dataclass(frozen=True, slots=True)
+class CameraPath:
+    """The camera's motion at each frame time, as the image sees it (the truth).
+
+    ``dx``, ``dy`` pixels, ``rotation_deg`` and ``scale`` (n,) of the similarity about the
+    image centre that takes the still view to frame *i*'s; ``distance_m`` (n,) the
+    subject's distance; ``moving`` (n,) whether the robot walks, drives or turns.
+    """
+
+    dx: np.ndarray
+    dy: np.ndarray
+    rotation_deg: np.ndarray
+    scale: np.ndarray
+    distance_m: np.ndarray
+    moving: np.ndarray
+
+    def to_dict(self) -> dict:
+        """The sidecar's per-frame truth (``robot_motion.frames``)."""
+        r = lambda a, nd: [round(float(v), nd) for v in a]  # noqa: E731
+        return {
+            "dx_px": r(self.dx, 3),
+            "dy_px": r(self.dy, 3),
+            "rotation_deg": r(self.rotation_deg, 4),
+            "scale": r(self.scale, 5),
+            "distance_m": r(self.distance_m, 3),
+            "moving": [bool(v) for v in self.moving],
+        }
+
+
+def _smooth_noise(times: np.ndarray, band: tuple[float, float], rms: float, rng) -> np.ndarray:
+    """Random motion of ``rms`` inside ``band`` (Hz): a sum of 8 random sinusoids."""
+    f = rng.uniform(band[0], band[1], 8)
+    p = rng.uniform(0.0, 2.0 * math.pi, 8)
+    a = rng.uniform(0.5, 1.0, 8)
+    a *= rms * math.sqrt(2.0) / math.sqrt(float((a**2).sum()))
+    return (a * np.sin(2.0 * math.pi * f * times[:, None] + p)).sum(axis=1)
+
+
+def _trot(times: np.ndarray, gait: Gait, focal_px: float, distance: np.ndarray, rng):
+    """(dx, dy, roll_deg) of a trot at ``times`` (see the module docstring)."""
+    dt = np.diff(times, prepend=times[0])
+    wobble = _smooth_noise(times, (0.05, 0.5), gait.irregularity, rng)
+    phase = 2.0 * math.pi * np.cumsum(gait.step_hz * (1.0 + wobble) * dt)
+    phase += rng.uniform(0.0, 2.0 * math.pi)
+    lift = 0.5 * (1.0 - np.cos(phase))  # 0 at footfall, 1 at the top of each step
+    dy = -focal_px * gait.bob_m * lift / distance
+    dy += focal_px * math.radians(gait.pitch_deg) * np.sin(phase + 0.5)
+    roll = gait.roll_deg * np.sin(0.5 * phase)
+    dx = 0.3 * focal_px * gait.bob_m * np.sin(0.5 * phase) / distance
+    # footfall jolts: each phase wrap (a foot lands) rings the mount
+    steps = np.flatnonzero(np.diff(np.floor(phase / (2.0 * math.pi))) > 0) + 1
+    jolt = np.zeros(times.size)
+    for k in steps:
+        s = times[k:] - times[k]
+        ring = np.exp(-s / JOLT_DECAY_S) * np.sin(2.0 * math.pi * JOLT_HZ * s + 0.3)
+        jolt[k:] += gait.jolt_rad * rng.uniform(0.6, 1.0) * ring
+    dy += focal_px * jolt
+    dx += focal_px * _smooth_noise(times, WANDER_BAND_HZ, gait.wander_rad, rng)
+    dy += 0.5 * focal_px * _smooth_noise(times, WANDER_BAND_HZ, gait.wander_rad, rng)
+    return dx, dy, roll
+
+
+def camera_path(
+    motion: RobotMotion,
+    platform: str,
+    times: np.ndarray,
+    focal_px: float,
+    distance_m: float,
+    seed: int,
+) -> CameraPath:
+    """The camera's motion at ``times`` for ``motion`` on ``platform`` (the truth)."""
+    gait = PLATFORMS[platform]
+    rng = np.random.default_rng([seed, 122])
+    n = times.size
+    zeros, ones = np.zeros(n), np.ones(n)
+    distance = np.full(n, float(distance_m))
+    if motion.kind == "none":
+        return CameraPath(zeros, zeros, zeros, ones, distance, np.zeros(n, bool))
+    if motion.kind == "pan":
+        w = 2.0 * math.pi / motion.pan_period_s
+        dx = focal_px * np.tan(np.radians(motion.pan_deg) * np.sin(w * times))
+        dy = focal_px * np.tan(np.radians(motion.tilt_deg) * np.sin(0.5 * w * times + 1.0))
+        return CameraPath(dx, dy, zeros, ones, distance, np.ones(n, bool))
+    if motion.kind == "wheeled":
+        dx = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+        dy = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+        dx += focal_px * _smooth_noise(times, WANDER_BAND_HZ, gait.wander_rad, rng)
+        dy += 0.5 * focal_px * _smooth_noise(times, WANDER_BAND_HZ, gait.wander_rad, rng)
+        roll = math.degrees(gait.vibration_rad) * _smooth_noise(times, (5.0, 30.0), 1.0, rng)
+        return CameraPath(dx, dy, roll, ones, distance, np.ones(n, bool))
+    moving = np.ones(n, bool)
+    scale = ones
+    if motion.kind == "approach":
+        speed = motion.speed_m_s or gait.speed_m_s
+        travel = np.clip((times - motion.approach_start_s) * speed, 0.0, None)
+        distance = np.maximum(distance_m - travel, motion.approach_to_m)
+        moving = (times >= motion.approach_start_s) & (distance > motion.approach_to_m)
+        scale = distance_m / distance
+    if gait.legged:
+        dx, dy, roll = _trot(times, gait, focal_px, distance, rng)
+    else:
+        dx = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+        dy = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+        roll = zeros
+    if motion.kind == "approach":
+        dx, dy, roll = dx * moving, dy * moving, roll * moving
+    return CameraPath(dx, dy, roll, scale, distance, moving)
