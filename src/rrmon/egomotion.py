@@ -298,7 +298,7 @@ class EgoMotionSummary:
     move its edge); ``width_px`` the frame's width; ``remainder`` (n, 2) the part of
     the displacement that the block sampling did not follow (its whole-pixel shift,
     ``rrmon.extract.sample_frame``), which is what the chest signals still carry;
-    ``followed`` (n,) whether the blocks were shifted at that sample.
+    ``followed`` (n,) whether the blocks' shift changed at that sample.
     """
 
     t: np.ndarray
@@ -382,7 +382,7 @@ def summarise(
     Each frame's pose relative to the first, ``poses[k] · poses[0]⁻¹``, moves the chest's
     centre by ``shift``; its rotation and zoom are read about the frame ``centre``.
     ``remainder`` (n, 2) is what the block sampling did not follow (default: all of it)
-    and ``followed`` (n,) whether it shifted the blocks (default: never).
+    and ``followed`` (n,) whether the blocks' shift changed (default: never).
     """
     x0, y0, x1, y1 = chest
     c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])

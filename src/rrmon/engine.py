@@ -90,8 +90,8 @@ class Series:
 
     With the camera's motion measured, each sample also keeps the camera's pose
     (``rrmon.egomotion.EgoTracker.pose``), whether it was measured, the fit's residual,
-    the displacement at the chest that the signals still carry and whether the blocks
-    were shifted to follow the camera.
+    the displacement at the chest that the signals still carry and whether the blocks'
+    shift changed at that sample (a step in block means that only the fit removes).
     """
 
     t: list[float] = field(default_factory=list)
@@ -113,11 +113,18 @@ class Series:
             del self.t[:i], self.x[:i], self.ego[:i]
 
 
-def _whole(u: np.ndarray) -> np.ndarray:
-    """Whole pixels the blocks follow a displacement ``u`` by: none below ``FOLLOW_PX``
-    (a standing robot's vibration, ~0.5 px rms at 1080p, never shifts them, so a still
-    camera's signals are sampled exactly as without ego-motion), rounded above."""
-    return np.where(np.abs(u) >= FOLLOW_PX, np.rint(u), 0.0).astype(np.int64)
+def _whole(u: np.ndarray, last: np.ndarray | None) -> np.ndarray:
+    """Whole pixels the blocks follow a displacement ``u`` by, given the ``last`` shift.
+
+    From no shift, only a displacement of ``FOLLOW_PX`` moves them (a standing robot's
+    vibration, ~0.5 px rms at 1080p, never does, so a still camera's signals are
+    sampled exactly as without ego-motion); after that a shift changes only when the
+    displacement is ``HOLD_PX`` away from it, so vibration around a half pixel does not
+    step the blocks back and forth.
+    """
+    last = np.zeros(np.shape(u), np.int64) if last is None else last
+    need = np.where(last == 0, FOLLOW_PX, HOLD_PX)
+    return np.where(np.abs(u - last) >= need, np.rint(u), last).astype(np.int64)
 
 
 @dataclass
@@ -129,9 +136,11 @@ class _Anchor:
     pose: np.ndarray
     carry: np.ndarray  # (2,) px added to the remainder from this ROI on
     last: np.ndarray  # (2,) the last remainder, before the carry
+    shifts: tuple[np.ndarray, np.ndarray] | None = None  # the last chest, background shifts
 
 
 FOLLOW_PX = 1.5  # blocks follow the camera once it moved them this far (a still one never)
+HOLD_PX = 1.0  # ... and then keep their shift until the camera is this far from it
 REFRAME_SCALE = 0.1  # the ROI is redrawn when the camera zoomed by more than this...
 REFRAME_DEG = 3.0  # ... or turned by more than this since it was set
 
@@ -239,8 +248,9 @@ class Engine:
 
     def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
         """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
-        ROI was set (the chest's, one for all its blocks; the background's, one per
-        block), and the sample's ego record: pose, measured, residual and remainder.
+        ROI was set (the chest's, one for all its blocks; the background's, the chest's
+        plus what the rotation and zoom add at each block), and the sample's ego
+        record: pose, measured, residual, remainder and whether a shift changed.
 
         The remainder is the chest's displacement by the camera that its signals still
         carry: what the shift did not follow for block means, all of it for block
@@ -265,16 +275,23 @@ class Engine:
         x0, y0, x1, y1 = a.roi
         c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
         u = (rel @ c)[:2] - c[:2]
-        kc = _whole(u)
+        kc = _whole(u, a.shifts[0] if a.shifts else None)
         k = (int(kc[0]), int(kc[1]))
         a.last = u if self._block_motion else u - kc
         back: np.ndarray | tuple[int, int] = (0, 0)
         grid = subject.background
         if grid is not None:
-            at = np.column_stack([grid.centres, np.ones(grid.size)])
-            back = _whole(at @ rel[:2].T - grid.centres)
-        followed = bool(kc.any()) or bool(np.any(back))
-        return k, back, (pose, moved[0], moved[1], a.last + a.carry, followed)
+            # the chest's shift, and what the rotation and zoom add farther out
+            extra = (grid.centres - c[:2]) @ (rel[:2, :2] - np.eye(2)).T
+            last = a.shifts[1] if a.shifts and a.shifts[1].shape == extra.shape else None
+            back = _whole(extra, last)
+        shifts = (kc, np.asarray(back))
+        back = back + kc if grid is not None else back
+        stepped = a.shifts is not None and not all(
+            np.array_equal(p, q) for p, q in zip(a.shifts, shifts, strict=True)
+        )
+        a.shifts = shifts
+        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped)
 
     def _reframe(self, subject: Subject, rel: np.ndarray, t: float) -> None:
         """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` moved it."""

@@ -408,8 +408,9 @@ class MotionCheck:
     """The camera's motion at the chest over one window (``rrmon.egomotion``).
 
     ``moving``: its rms displacement ``rms_px`` exceeds ``ego.moving_fraction`` of the
-    frame width, or the blocks were shifted to follow it during the samples the window
-    filters (their signals then carry the shift's steps, which only the fit removes);
+    frame width, or the blocks' shift that follows it changed during the samples the
+    window filters (their signals then carry the shift's steps, which only the fit
+    removes);
     ``rotation_deg`` and ``scale_pct`` are the ranges of its rotation and zoom,
     ``residual_px`` the similarity fit's median residual, ``hz`` the dominant frequency
     of the displacement, ``lost`` the share of frames without an estimate and
