@@ -187,3 +187,23 @@ def test_still_camera_is_judged_as_without_motion():
         without.rr_bpm,
         without.reason,
     )
+
+
+# ---------------------------------------------------------------- blocks that follow the camera
+
+
+def test_shifted_blocks_read_the_moved_picture():
+    from rrmon.extract import BlockMotion, block_grid, sample_frame
+
+    img = texture().astype(np.float32)
+    grid = block_grid((200, 100, 360, 260), (H, W), 4, 20)
+    moved = np.roll(img, (3, -5), axis=(0, 1))  # the picture moved down 3, left 5
+    still = sample_frame(ArrayFrame(0.0, img), grid, "gray")
+    assert np.allclose(sample_frame(ArrayFrame(0.1, moved), grid, "gray", (-5, 3)), still)
+    assert not np.allclose(sample_frame(ArrayFrame(0.1, moved), grid, "gray"), still)
+    # block motion: a shift that follows the camera leaves the measured position smooth
+    motion = BlockMotion()
+    motion.regrid(grid)
+    motion.step(ArrayFrame(0.0, img))
+    pos = motion.step(ArrayFrame(0.1, warped(img.astype(np.uint8), 0.0, 3.2, 0.0, 1.0)), (0, 3))
+    assert np.median(pos) == pytest.approx(3.2, abs=0.15)

@@ -11,7 +11,9 @@ changes during a session.
 Updates are dictionaries (``kind`` = ``window``; source events, breathing events (an
 apnea or hypopnea the moment it is confirmed, and again when breathing resumes) and
 modality switches are ``event`` and ``switch`` records) handed to sinks
-(``rrmon.sinks``). Times ``*_s``
+(``rrmon.sinks``). Each window says whether the camera moved (``camera_moving`` and the
+``motion_*`` fields, ``rrmon.egomotion``); the moment the subject's windows start or stop
+moving, an ``event`` record ``robot_moving`` or ``robot_settled`` says so. Times ``*_s``
 are seconds since the session's first frame; ``time`` is the wall clock (UTC).
 """
 
@@ -90,6 +92,7 @@ class Monitor:
         self._recent: dict[int | None, deque[tuple[float, WindowResult]]] = {}
         self._rates: dict[int | None, float | None] = {}  # latest rolling rate, per person
         self._lost: list[list[float]] = []  # [start, end] session seconds; end inf while lost
+        self._moving: bool | None = None  # whether the subject's last window was moving
 
     @property
     def segment(self) -> Segment:
@@ -182,7 +185,30 @@ class Monitor:
         self._emit(rec)
         for e in w.events:
             self._breathing_event(e, off, end, w.person_id)
+        if (primary is None or w.person_id == primary.track_id) and w.camera_moving is not None:
+            self._robot(w.camera_moving, end)
         return rec
+
+    def _robot(self, moving: bool, now_s: float) -> None:
+        """A ``robot_moving`` or ``robot_settled`` event where the camera started or
+        stopped moving (the first window says so only if it moves)."""
+        was, self._moving = self._moving, moving
+        if moving == bool(was):
+            return
+        detail = (
+            "the robot is moving: windows the camera's motion corrupts give no rate"
+            if moving
+            else "the robot has settled: measuring again"
+        )
+        self._emit(
+            {
+                "kind": "event",
+                "time": wall_time(),
+                "t_s": rounded(now_s, 3),
+                "event": "robot_moving" if moving else "robot_settled",
+                "detail": detail,
+            }
+        )
 
     def _breathing_event(
         self, e: Event, offset: float, now_s: float, person_id: int | None = None

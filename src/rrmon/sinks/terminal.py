@@ -43,8 +43,8 @@ class LiveDisplay:
             )
         elif record["kind"] == "event" and "status" in record:
             self._head = Text(f"{record['status']}: {record['detail']}", style="bold red")
-        elif record["kind"] == "event":  # a breathing event: apnea, hypopnea, resumed
-            resumed = record["event"] == "breathing_resumed"
+        elif record["kind"] == "event":  # apnea, hypopnea, resumed; the robot moving, settled
+            resumed = record["event"] in ("breathing_resumed", "robot_settled")
             self._head = Text(record["detail"], style="bold green" if resumed else "bold red")
         self._live.update(Group(self._head, self._table()), refresh=True)
 

@@ -1,0 +1,128 @@
+"""End to end: the robot moves (issue 22). Simulated gait, approach and a still person,
+through the engine with pose, the report and the live monitor."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rrmon.analysis import Request, analyze
+from rrmon.config import Modality, load_profile
+from rrmon.simulate import Scenario, simulate
+from rrmon.simulate.robot import RobotMotion, camera_path
+
+pytestmark = pytest.mark.slow
+
+
+def _video(tmp_path, name: str, **kw):
+    sc = Scenario(resolution=(640, 360), fps=10.0, duration_s=40.0, **kw)
+    path = tmp_path / f"{name}.mp4"
+    return path, simulate(sc, path)
+
+
+def _report(path) -> dict:
+    report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot"))
+    return json.loads(json.dumps(report, allow_nan=False))
+
+
+def test_trotting_robot_gives_the_rate_or_camera_motion(tmp_path):
+    """A quadruped trotting in place at 3 m: the camera's 2 Hz step is measured, and every
+    window either gives a rate within 2 BPM of the truth or says why not."""
+    robot = RobotMotion("trot")
+    path, truth = _video(tmp_path, "trot", distance_m=3.0, breathing="steady:14", robot=robot)
+    assert len(truth["robot_motion"]["frames"]["dy_px"]) == truth["frames"]
+    report = _report(path)
+    rr = truth["expected_rr_bpm"]
+    windows = report["windows"]
+    assert all(w["camera_moving"] for w in windows)
+    assert all(abs(w["motion_hz"] - 2.0) < 0.3 for w in windows)
+    assert all(w["breathing"] != "absent" for w in windows)
+    for w in windows:
+        assert (w["accepted"] and abs(w["rr_bpm"] - rr) <= 2.0) or (
+            not w["accepted"] and w["reason"]
+        )
+    assert report["rr_bpm"] is not None and abs(report["rr_bpm"] - rr) <= 1.5
+
+
+def test_still_person_during_an_approach_gives_no_rate(tmp_path):
+    robot = RobotMotion("approach", approach_to_m=2.5, approach_start_s=4.0)
+    hold = "steady:14+hold:0.5-39.5"
+    path, _ = _video(tmp_path, "still", distance_m=4.0, breathing=hold, robot=robot)
+    report = _report(path)
+    assert report["rr_bpm"] is None
+    assert not any(w["accepted"] for w in report["windows"])
+    assert not any(w["breathing"] == "absent" and w["camera_moving"] for w in report["windows"])
+
+
+def test_camera_path_truth():
+    """The trot's truth has the platform's step frequency; an approach stops where asked."""
+    t = np.arange(0, 30, 0.05)
+    path = camera_path(RobotMotion("trot"), "spot", t, 500.0, 3.0, seed=1)
+    f = np.fft.rfftfreq(t.size, 0.05)
+    spec = np.abs(np.fft.rfft(path.dy - path.dy.mean()))
+    assert abs(f[np.argmax(spec)] - 2.0) < 0.15  # SPOT's trot: ~2 Hz steps
+    app = camera_path(RobotMotion("approach", 3.0, 5.0, 0.5), "spot", t, 500.0, 6.0, seed=1)
+    assert app.distance_m[0] == 6.0 and app.distance_m[-1] == 3.0
+    assert app.scale[-1] == pytest.approx(2.0) and not app.moving[-1] and app.moving[200]
+    assert np.all(app.dx[~app.moving & (t > 5)] == 0.0)
+
+
+def test_profile_has_the_ego_motion_settings():
+    ego = load_profile("spot").ego
+    assert ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
+
+
+def test_monitor_says_when_the_robot_moves_and_settles(tmp_path):
+    from rrmon.analysis import build_engine
+    from rrmon.live import Monitor, run_monitor
+    from rrmon.sources import open_source
+    from rrmon.sources.multi import MultiSource
+
+    # the first 3 s are discarded at 10 fps (signal.discard_max_s): it sets off after them
+    robot = RobotMotion("approach", approach_to_m=3.0, approach_start_s=5.0)
+    path, _ = _video(tmp_path, "approach", distance_m=4.5, breathing="steady:15", robot=robot)
+    profile = load_profile("spot")
+    records: list[dict] = []
+
+    class Collect:
+        def emit(self, record):
+            records.append(record)
+
+    monitor = Monitor(
+        profile, lambda m: build_engine(profile, m, None), Modality.RGB, "test", [Collect()]
+    )
+    run_monitor(MultiSource({Modality.RGB: open_source(str(path))}), monitor)
+    events = [
+        r["event"] for r in records if r["kind"] == "event" and r["event"].startswith("robot")
+    ]
+    assert events == ["robot_moving", "robot_settled"]
+    windows = [r for r in records if r["kind"] == "window"]
+    assert windows[0]["camera_moving"] and not windows[-1]["camera_moving"]
+
+
+def test_robot_motion_options_are_checked(tmp_path):
+    from rrmon.errors import UsageError
+
+    with pytest.raises(UsageError, match="wheels"):
+        Scenario(camera="husky-oakd", robot=RobotMotion("trot")).validated()
+    with pytest.raises(UsageError, match="approach-to"):
+        Scenario(distance_m=3.0, robot=RobotMotion("approach", approach_to_m=4.0)).validated()
+    with pytest.raises(UsageError, match="robot-motion"):
+        Scenario(robot=RobotMotion("hop")).validated()
+    # the CLI's option reaches the sidecar
+    import subprocess
+    import sys
+
+    out = tmp_path / "pan.mp4"
+    proc = subprocess.run(
+        [sys.executable, "-m", "rrmon", "simulate", str(out), "--resolution", "160x96",
+         "--fps", "10", "--duration", "3", "--robot-motion", "pan"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.with_suffix(".json").read_text())
+    assert (
+        doc["robot_motion"]["kind"] == "pan" and len(doc["robot_motion"]["frames"]["dx_px"]) == 30
+    )
