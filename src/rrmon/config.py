@@ -249,7 +249,7 @@ class EgoMotionConfig(_Strict):
 
     enabled: bool = Field(default=True, description="measure the camera's motion; false = paper")
     width_px: int = Field(default=320, ge=64, le=1920, description="width of the gray copy")
-    max_features: int = Field(default=200, ge=20, le=2000, description="corners tracked")
+    max_features: int = Field(default=120, ge=20, le=2000, description="corners tracked")
     mask_margin: float = Field(
         default=0.25, ge=0.0, le=2.0, description="person box growth before the scene"
     )

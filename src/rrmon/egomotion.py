@@ -42,6 +42,8 @@ REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this s
 REKEY_SCALE = 0.06  # ... or this relative scale change, ...
 REKEY_DEG = 4.0  # ... or this rotation, ...
 REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
+MIN_SCENE = 0.25  # share of the frame outside the people below which nothing is measured
+LK_WINDOW, LK_LEVELS = (15, 15), 2  # Lucas–Kanade window (small px) and pyramid levels
 FEATURES, PHASE, REFERENCE, NONE = "features", "phase", "reference", "none"
 
 
@@ -204,12 +206,13 @@ class EgoTracker:
     updates ``pose``, the cumulative transform since the first frame (3×3).
     """
 
-    def __init__(self, width_px: int = 320, max_features: int = 200, margin: float = 0.25):
+    def __init__(self, width_px: int = 320, max_features: int = 120, margin: float = 0.25):
         self.width_px = width_px
         self.max_features = max_features
         self.margin = margin
         self.pose = np.eye(3)  # first frame → current frame
         self.last = Similarity()
+        self.measurable = False  # whether the last frame showed enough scene (MIN_SCENE)
         self._key: np.ndarray | None = None
         self._key_mask: np.ndarray | None = None
         self._key_pts: np.ndarray | None = None
@@ -221,13 +224,21 @@ class EgoTracker:
     def step(self, frame: Frame, people: list[Box]) -> Similarity:
         """Measure the motion from the previous frame to ``frame``; ``people`` are boxes to
         leave out (full-frame px). The first frame is the reference (the identity); a
-        frame that gives no estimate leaves ``pose`` as it was (``Similarity.ok`` False)."""
+        frame that gives no estimate leaves ``pose`` as it was (``Similarity.ok`` False).
+        A frame of which less than ``MIN_SCENE`` lies outside the people is not
+        ``measurable``: the next one with enough scene starts a new reference."""
         gray, scale = small_gray(frame, self.width_px)
         mask = scene_mask(gray.shape, people, scale, self.margin)
+        self.measurable = float(np.mean(mask > 0)) >= MIN_SCENE
+        if not self.measurable:
+            # the people fill the view: no scene to tell the camera's motion from theirs
+            self._key = None
+            self.last = Similarity()
+            return self.last
         h, w = frame.shape
         if self._key is None or self._key.shape != gray.shape:
             self._centre, self._scale = ((w - 1) / 2.0, (h - 1) / 2.0), scale
-            self._rekey(gray, mask, np.eye(3))
+            self._rekey(gray, mask, self.pose)
             self.last = Similarity(method=REFERENCE)
             return self.last
         rel = self._measure(gray, mask)  # key → current
@@ -266,12 +277,13 @@ class EgoTracker:
         assert self._key is not None and self._key_mask is not None
         pts = self._key_pts
         if pts is not None and len(pts) >= MIN_FEATURES and self._guess is not None:
-            lk = dict(winSize=(15, 15), maxLevel=3, criteria=(3, 30, 0.003))
+            lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=(3, 20, 0.005))
+            flags = cv2.OPTFLOW_USE_INITIAL_FLOW
             nxt, st, _ = cv2.calcOpticalFlowPyrLK(
-                self._key, gray, pts, self._guess.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk
+                self._key, gray, pts, self._guess.copy(), flags=flags, **lk
             )
             back, st2, _ = cv2.calcOpticalFlowPyrLK(
-                gray, self._key, nxt, pts.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk
+                gray, self._key, nxt, pts.copy(), flags=flags, **lk
             )
             good = (st.ravel() == 1) & (st2.ravel() == 1)
             good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX

@@ -98,13 +98,12 @@ class Series:
     x: list[np.ndarray] = field(default_factory=list)
     history: WindowHistory = field(default_factory=WindowHistory)
     analysed: int = 0  # windows analysed so far (the first keeps its whole trace)
-    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool]] = field(default_factory=list)
+    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool] | None] = field(default_factory=list)
 
     def add(self, t: float, row: np.ndarray, ego=None) -> None:
         self.t.append(t)
         self.x.append(row)
-        if ego is not None:
-            self.ego.append(ego)
+        self.ego.append(ego)
 
     def trim(self, keep_from: float) -> None:
         """Drop the samples before ``keep_from`` (no later window needs them)."""
@@ -232,7 +231,9 @@ class Engine:
 
     def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float] | None:
         """Measure the camera's motion up to ``frame`` outside everyone's boxes: whether it
-        was measured and the fit's residual; None without ego-motion."""
+        was measured and the fit's residual; None without ego-motion or without enough
+        scene to measure it on (``rrmon.egomotion.MIN_SCENE``: a window holding such a
+        frame is judged as from a still camera, as without ego-motion)."""
         if self.ego is None:
             return None
         boxes = []
@@ -244,7 +245,7 @@ class Engine:
                 boxes.append(subject.roi)
         with self.timer.stage("egomotion"):
             m = self.ego.step(frame, boxes)
-        return m.ok, m.residual_px
+        return (m.ok, m.residual_px) if self.ego.measurable else None
 
     def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
         """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
@@ -261,7 +262,12 @@ class Engine:
         ``pose.redetect_s`` places it anew in any case.
         """
         if moved is None or self.ego is None or subject.roi is None:
-            return (0, 0), (0, 0), None
+            a = self._anchors.get(id(subject))
+            if a is None or a.shifts is None or a.roi != subject.roi:
+                return (0, 0), (0, 0), None
+            kc, back = a.shifts  # unmeasured: the blocks stay where they were
+            full = back + kc if back.ndim == 2 else (0, 0)
+            return (int(kc[0]), int(kc[1])), full, None
         pose = self.ego.pose.copy()
         a = self._anchors.get(id(subject))
         if a is None or a.roi != subject.roi:
@@ -389,7 +395,7 @@ class Engine:
             return replace(w, person_id=subject.track_id)
         x = np.asarray(series.x)
         motion = None
-        if self.ego is not None and len(series.ego) == len(series.t) and subject.roi is not None:
+        if self.ego is not None and subject.roi is not None and None not in series.ego:
             assert self.shape is not None
             poses, ok, res, rem, followed = zip(*series.ego, strict=True)
             h, wd = self.shape
