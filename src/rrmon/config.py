@@ -273,6 +273,19 @@ class EgoMotionConfig(_Strict):
         le=1.0,
         description="moving: no rate where more than this share of frames has no estimate",
     )
+    max_zoom_pct: float = Field(
+        default=10.0,
+        gt=0.0,
+        le=100.0,
+        description="the chest ROI is redrawn past this zoom; a moving window with more "
+        "gives no rate (its blocks changed)",
+    )
+    max_turn_deg: float = Field(
+        default=3.0,
+        gt=0.0,
+        le=90.0,
+        description="the same for the camera's rotation",
+    )
 
 
 PosePass = Literal["upright", "rotated_90", "rotated_180", "rotated_270", "crop_x2", "crop_x3"]

@@ -43,7 +43,7 @@ REKEY_SCALE = 0.06  # ... or this relative scale change, ...
 REKEY_DEG = 4.0  # ... or this rotation, ...
 REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
 MIN_SCENE = 0.25  # share of the frame outside the people below which nothing is measured
-LK_WINDOW, LK_LEVELS = (15, 15), 2  # Lucas–Kanade window (small px) and pyramid levels
+LK_WINDOW, LK_LEVELS = (11, 11), 2  # Lucas–Kanade window (small px) and pyramid levels
 FEATURES, PHASE, REFERENCE, NONE = "features", "phase", "reference", "none"
 
 
@@ -131,6 +131,12 @@ def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
         return np.ascontiguousarray(gray), 1.0
     f = width_px / w
     size = (width_px, max(1, int(round(h * f))))
+    while gray.shape[1] // 2 >= width_px:
+        # halving by linear interpolation is a 2×2 mean, several times faster than an
+        # area resize of the whole frame; the area resize then takes what remains
+        gray = cv2.resize(
+            gray, (gray.shape[1] // 2, gray.shape[0] // 2), interpolation=cv2.INTER_LINEAR
+        )
     return cv2.resize(gray, size, interpolation=cv2.INTER_AREA), f
 
 

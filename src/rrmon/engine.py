@@ -140,8 +140,7 @@ class _Anchor:
 
 FOLLOW_PX = 1.5  # blocks follow the camera once it moved them this far (a still one never)
 HOLD_PX = 1.0  # ... and then keep their shift until the camera is this far from it
-REFRAME_SCALE = 0.1  # the ROI is redrawn when the camera zoomed by more than this...
-REFRAME_DEG = 3.0  # ... or turned by more than this since it was set
+MIN_REFRAME_PX = 8  # a redrawn ROI smaller than this (carried out of view) is not used
 
 
 class Engine:
@@ -256,8 +255,8 @@ class Engine:
         The remainder is the chest's displacement by the camera that its signals still
         carry: what the shift did not follow for block means, all of it for block
         motion (``BlockMotion`` adds the shift back, so its positions stay smooth).
-        Where the camera zoomed or turned too far for a shift (``REFRAME_SCALE``,
-        ``REFRAME_DEG``), the ROI is redrawn where the camera's motion has carried it
+        Where the camera zoomed or turned too far for a shift (``ego.max_zoom_pct``,
+        ``ego.max_turn_deg``), the ROI is redrawn where the camera's motion has carried it
         (the series continues without a step, ``Subject.set_roi``); re-detection every
         ``pose.redetect_s`` places it anew in any case.
         """
@@ -275,9 +274,12 @@ class Engine:
             a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros(2))
         rel = pose @ np.linalg.inv(a.pose)
         _, _, rot, scale = decompose(rel, (0.0, 0.0))
-        if abs(scale - 1.0) > REFRAME_SCALE or abs(rot) > REFRAME_DEG:
+        e = self.profile.ego
+        if abs(scale - 1.0) > e.max_zoom_pct / 100.0 or abs(rot) > e.max_turn_deg:
             self._reframe(subject, rel, t)
-            return self._follow(subject, t, moved)
+            carry = a.carry + a.last
+            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros(2))
+            rel = np.eye(3)
         x0, y0, x1, y1 = a.roi
         c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
         u = (rel @ c)[:2] - c[:2]
@@ -316,7 +318,9 @@ class Engine:
 
         person = subject.record.person
         person_box = moved(person.box) if person is not None else moved(subject.roi)
-        subject.set_roi(moved(subject.roi), t, person_box=person_box)
+        x0, y0, x1, y1 = roi = moved(subject.roi)
+        if min(x1 - x0, y1 - y0) >= MIN_REFRAME_PX:  # not carried out of the frame
+            subject.set_roi(roi, t, person_box=person_box)
 
     def _discarding(self, t: float) -> bool:
         """Whether a frame at ``t`` falls in the paper's discarded start (§III-C).

@@ -143,12 +143,12 @@ class WindowResult:
 
     Times are seconds on the engine's clock (from the input's first frame). ``breathing``
     and the amplitude fields come from ``rrmon.breathing`` (signal units: block intensity);
-    ``events`` are the apnea/hypopnea events this window confirmed or ended;
-    The ``motion_*`` fields are the camera's own motion at the chest over the window
-    (``MotionCheck``; None without a measurement): rms displacement, rotation and
-    zoom ranges, the fit's residual, the motion's dominant frequency and the share of
-    the chest's in-band power it explained; ``camera_moving`` whether it counted as
-    moving. ``person_id`` is the person's identity with ``--people all`` (None for the single
+    ``events`` are the apnea/hypopnea events this window confirmed or ended; the
+    ``motion_*`` fields the camera's own motion at the chest over the window
+    (``MotionCheck``; None without a measurement): rms displacement, rotation and zoom
+    ranges, the fit's residual, the motion's dominant frequency and the share of the
+    chest's in-band power it explained; ``camera_moving`` whether it counted as moving;
+    ``person_id`` is the person's identity with ``--people all`` (None for the single
     subject: the report's windows stay as they were). ``trace_t``,
     ``trace_y`` are the newest stretch of the breathing signal in its own units at
     ``TRACE_FS`` (for figures; never written to reports).
@@ -325,9 +325,10 @@ def analyse_window(
     grid_t, xu = resample_uniform(ts, x[seg], fps, t_first, end)
     n_win = int(round(method.window_s * fps)) + 1
     mc = motion_check(motion, start, end, method.ego) if motion is not None else None
-    moving = motion is not None and mc is not None and mc.moving
+    moving = mc is not None and mc.moving
     raw = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
     if moving:
+        assert motion is not None
         regressors = motion_regressors(motion, fps, t_first, end)
         xu = compensate_motion(xu, regressors)
     filt = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:] if moving else raw
@@ -345,7 +346,8 @@ def analyse_window(
     else:
         top = top_k_by_energy(filt, method.top_k)
     strong = filt[:, top]
-    if moving and mc is not None:
+    if moving:
+        assert mc is not None
         share = explained_share(raw[:, top], strong, fps, method.band_bpm, method.welch_segment_s)
         mc = dataclasses.replace(mc, explained=share)
     v = judge(strong, fps, method, history.rates)
@@ -508,13 +510,18 @@ def motion_gate(check: MotionCheck, cfg: EgoMotionConfig) -> Reason | None:
     at least ``max_explained`` of the selected chest blocks' in-band power (what is
     left is as much the camera's non-linear remainder as the chest's), or where more
     than ``max_lost`` of its frames have no motion estimate (their motion could not be
-    removed). With two regressors in a 15 s window of a 0.45 Hz band (about 13 degrees
-    of freedom) chance alone explains ~15 % of a chest that the camera does not move,
-    and more than half in ~2 % of windows.
+    removed), or where the camera zoomed or turned by more than ``max_zoom_pct`` or
+    ``max_turn_deg`` (an approach: the chest ROI was redrawn during the window, so no one
+    gain per block holds across it). The threshold is physical, not tuned: if the fit
+    leaves up to a tenth of the camera's in-band motion (a gain off by 10 %), a camera
+    that carried nine tenths of the power leaves a remainder a third of the chest's
+    amplitude, as strong as a breath can stand beside and still be read correctly.
     """
     if not check.moving:
         return None
     if (check.explained or 0.0) >= cfg.max_explained or check.lost > cfg.max_lost:
+        return Reason.CAMERA_MOTION
+    if check.scale_pct > cfg.max_zoom_pct or check.rotation_deg > cfg.max_turn_deg:
         return Reason.CAMERA_MOTION
     return None
 

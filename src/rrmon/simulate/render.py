@@ -377,9 +377,10 @@ class Renderer:
 
     def _warp(self, m: np.ndarray) -> None:
         """Apply the similarity ``m`` (2×3, full-resolution pixels) to every plane; the
-        picture's edge is mirrored where the motion uncovers it."""
+        picture's edge is repeated where the motion uncovers it (a mirror would show a
+        second person beside a view zoomed out)."""
         h, w = self.y.shape
-        flags, border = cv2.INTER_LINEAR, cv2.BORDER_REFLECT
+        flags, border = cv2.INTER_LINEAR, cv2.BORDER_REPLICATE
         cv2.warpAffine(self.y, m, (w, h), dst=self.scratch, flags=flags, borderMode=border)
         self.y[:] = self.scratch
         if self.color:

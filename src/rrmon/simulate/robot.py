@@ -21,11 +21,12 @@ rotation, zoom), applied to the whole rendered frame (``Renderer.render(warp=...
   ``tilt_deg``, period ``pan_period_s``), as a pan-tilt unit scanning a scene.
 
 Limits of the model, stated plainly: the scene is a plane (no parallax between the
-subject and the background: the whole frame moves as one) and the approach is a zoom
-of the first frame's view (the image gains no detail as the robot closes in); the
-person's own breathing and sway are rendered at ``distance_m`` and scaled with the
-frame. Platform figures: SPOT's top speed 1.6 m/s (Boston Dynamics' Spot specification
-sheet), Vision 60's 3 m/s (Ghost Robotics' specification) and Husky's 1.0 m/s
+subject and the background: the whole frame moves as one), and an approach is the view
+from where it ends (``approach_to_m``) zoomed out by ``approach_to_m / d(t)`` before
+(the far frames lose detail as a far view does, the frame's uncovered edge repeats its
+last pixels); the person's own breathing and sway are rendered at that distance and
+scaled with the frame. Platform figures: SPOT's top speed 1.6 m/s (Boston Dynamics'
+Spot specification sheet), Vision 60's 3 m/s (Ghost Robotics' specification) and Husky's 1.0 m/s
 (Clearpath Robotics' Husky datasheet) are published; the step frequency of a trot
 (~2 Hz for SPOT, from published gait observations of medium quadrupeds and SPOT
 videos), the bob, roll, jolt and wander amplitudes are assumptions of plausible order,
@@ -102,9 +103,9 @@ class RobotMotion:
             raise UsageError(f"--robot-motion trot needs a legged robot; {platform} has wheels")
         if self.kind == "wheeled" and gait.legged:
             raise UsageError(f"--robot-motion wheeled needs a wheeled robot, not {platform}")
-        if self.kind == "approach" and not 1.0 <= self.approach_to_m < distance_m:
+        if self.kind == "approach" and not 2.0 <= self.approach_to_m < distance_m:
             raise UsageError(
-                f"--approach-to must be at least 1 m and nearer than --distance "
+                f"--approach-to must be at least 2 m and nearer than --distance "
                 f"({distance_m:g} m), got {self.approach_to_m:g}"
             )
         if self.speed_m_s is not None and not 0.05 <= self.speed_m_s <= 3.0:

@@ -27,8 +27,10 @@ Sidecar (``OUT.json``), all coordinates in frame pixels (x0, y0, x1, y1 exclusiv
 * ``light``: environment, lux, mean noise σ, exposure, per-second brightness;
 * ``robot_motion`` (with ``Scenario.robot`` other than ``none``): the kind, platform,
   its figures (``rrmon.simulate.robot.Gait``) and the per-frame truth ``frames``
-  (``dx_px``, ``dy_px``, ``rotation_deg``, ``scale``, ``distance_m``, ``moving``); the
-  geometry above is that of the still view, which frame *i* shows moved by its motion.
+  (``dx_px``, ``dy_px``, ``rotation_deg``, ``scale`` against the first frame,
+  ``distance_m``, ``moving``); the geometry above is that of the rendered still view,
+  which frame *i* shows moved by its motion: for an approach, the view where it ends
+  (``approach_to_m``; the frames before are that view zoomed out by ``distance_m(t)``).
 """
 
 from __future__ import annotations
@@ -347,7 +349,11 @@ def _render(
     and return its sidecar document."""
     started = time.perf_counter()
     env = ENVIRONMENTS[scenario.environment]
-    actors = _cast(scenario, camera, breaths)
+    # an approach is rendered where it ends and zoomed out before (rrmon.simulate.robot)
+    shown = scenario if scenario.robot.kind != "approach" else replace(
+        scenario, distance_m=scenario.robot.approach_to_m
+    )  # fmt: skip
+    actors = _cast(shown, camera, breaths)
     primary = actors[0]
     far = max(a.placement.distance_m for a in actors)
     background = render_background(
@@ -375,10 +381,12 @@ def _render(
         sways.append(sway)
         reach.append(float(np.abs(rise).max()) * per_mm + float(np.abs(sway).max()) + 1.0)
     path = camera_path(
-        scenario.robot, camera.platform, times, camera.focal_px, primary.placement.distance_m,
-        scenario.seed,
-    )  # fmt: skip
-    warps = _warps(path, camera.width, camera.height) if scenario.robot.kind != "none" else None
+        scenario.robot, camera.platform, times, camera.focal_px, scenario.distance_m, scenario.seed
+    )
+    zoom = shown.distance_m / scenario.distance_m  # the rendered view against the first
+    warps = (
+        None if scenario.robot.kind == "none" else _warps(path, zoom, camera.width, camera.height)
+    )
     renderer = Renderer(camera, [a.placement for a in drawn], layers, scenario.seed, reach)
     target = writer_path or out
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -465,11 +473,13 @@ def _render(
     } | ({} if warps is None else {"robot_motion": _robot_doc(scenario.robot, camera, path)})
 
 
-def _warps(path: CameraPath, width: int, height: int) -> np.ndarray:
-    """(n, 2, 3) similarity of each frame about the image centre (still view → frame)."""
+def _warps(path: CameraPath, zoom: float, width: int, height: int) -> np.ndarray:
+    """(n, 2, 3) similarity of each frame about the image centre (rendered view → frame);
+    ``zoom`` is the rendered view's scale against the first frame's."""
     c = ((width - 1) / 2.0, (height - 1) / 2.0)
     th = np.radians(path.rotation_deg)
-    a, b = path.scale * np.cos(th), path.scale * np.sin(th)
+    scale = path.scale * zoom
+    a, b = scale * np.cos(th), scale * np.sin(th)
     tx = c[0] + path.dx - a * c[0] + b * c[1]
     ty = c[1] + path.dy - b * c[0] - a * c[1]
     return np.stack([np.stack([a, -b, tx], 1), np.stack([b, a, ty], 1)], 1)
