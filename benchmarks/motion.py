@@ -33,7 +33,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from rrmon.analysis import Request, analyze
@@ -109,7 +109,10 @@ def video(case: Case, moving: bool) -> tuple[Path, dict]:
                   **case.kw)  # fmt: skip
     if path.exists() and path.with_suffix(".json").exists():
         doc = json.loads(path.with_suffix(".json").read_text())
-        if doc["scenario"]["robot"] == robot.kind and doc["scenario"]["breathing"] == sc.breathing:
+        if (
+            doc["scenario"]["robot"] == asdict(robot)
+            and doc["scenario"]["breathing"] == sc.breathing
+        ):
             return path, doc
     return path, simulate(sc, path)
 

@@ -419,7 +419,6 @@ def _render(
     ]
     scenario_doc = asdict(scenario)
     scenario_doc["others"] = [asdict(o) for o in scenario.others]
-    scenario_doc["robot"] = scenario.robot.kind
     return {
         "generator": "rrmon simulate",
         "simulator_version": SIMULATOR_VERSION,
