@@ -5,10 +5,13 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
 1. every frame: the source's timestamp becomes engine time (``Clock``); the first
    ``discard_frames`` frames (at most ``discard_max_s`` seconds) are skipped (§III-C);
    the first kept frame gives the brightness B (§III-A);
-2. every frame: the ``Tracker`` detects or re-detects the subject when due (§III-B) and
-   the subject's block means become one sample row of a bounded buffer;
+2. every frame: the ``Tracker`` detects or re-detects the subject when due (§III-B); the
+   camera's own motion is measured outside the people (``rrmon.egomotion``, beyond the
+   paper), the chest blocks follow it by whole pixels, and the subject's block means
+   become one sample row of a bounded buffer, with the camera's pose;
 3. every ``step_s``: ``rrmon.window.analyse_window`` judges the last ``window_s`` seconds
-   (with ``history_s`` before them), given the rates of the last accepted windows.
+   (with ``history_s`` before them), given the rates of the last accepted windows and
+   the camera's motion at the chest over them.
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
@@ -32,7 +35,8 @@ import numpy as np
 
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile
-from rrmon.extract import MEASURES, channel_for
+from rrmon.egomotion import EgoTracker, decompose, summarise
+from rrmon.extract import INTENSITY, MEASURES, MOTION, channel_for
 from rrmon.frames import Box, Frame, resized
 from rrmon.pose import PoseEstimator
 from rrmon.pose.tracker import Subject, Tracker
@@ -86,27 +90,66 @@ class Clock:
 
 @dataclass
 class Series:
-    """One subject's bounded sample buffer and what its next window needs from the past."""
+    """One subject's bounded sample buffer and what its next window needs from the past.
+
+    With the camera's motion measured, each sample also keeps the camera's pose
+    (``rrmon.egomotion.EgoTracker.pose``), whether it was measured, the fit's residual,
+    the displacement at the chest that the signals still carry and whether the blocks'
+    shift changed at that sample (a step in block means that only the fit removes).
+    """
 
     min_dt: float = 0.0  # samples closer than this to the previous one are left out
     t: list[float] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
     history: WindowHistory = field(default_factory=WindowHistory)
     analysed: int = 0  # windows analysed so far (the first keeps its whole trace)
+    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool] | None] = field(default_factory=list)
 
-    def add(self, t: float, row: np.ndarray) -> bool:
+    def add(self, t: float, row: np.ndarray, ego=None) -> bool:
         """Keep the sample unless it follows the previous one within ``min_dt``."""
         if self.t and t - self.t[-1] < self.min_dt:
             return False
         self.t.append(t)
         self.x.append(row)
+        self.ego.append(ego)
         return True
 
     def trim(self, keep_from: float) -> None:
         """Drop the samples before ``keep_from`` (no later window needs them)."""
         i = bisect.bisect_left(self.t, keep_from)
         if i:
-            del self.t[:i], self.x[:i]
+            del self.t[:i], self.x[:i], self.ego[:i]
+
+
+def _whole(u: np.ndarray, last: np.ndarray | None) -> np.ndarray:
+    """Whole pixels the blocks follow a displacement ``u`` by, given the ``last`` shift.
+
+    From no shift, only a displacement of ``FOLLOW_PX`` moves them (a standing robot's
+    vibration, ~0.5 px rms at 1080p, never does, so a still camera's signals are
+    sampled exactly as without ego-motion); after that a shift changes only when the
+    displacement is ``HOLD_PX`` away from it, so vibration around a half pixel does not
+    step the blocks back and forth.
+    """
+    last = np.zeros(np.shape(u), np.int64) if last is None else last
+    need = np.where(last == 0, FOLLOW_PX, HOLD_PX)
+    return np.where(np.abs(u - last) >= need, np.rint(u), last).astype(np.int64)
+
+
+@dataclass
+class _Anchor:
+    """Where a subject's blocks were set: the ROI, the camera's pose then, and the offset
+    that keeps the remainder continuous when the ROI is set again."""
+
+    roi: Box
+    pose: np.ndarray
+    carry: np.ndarray  # (2 measures, 2) px added to the remainder from this ROI on
+    last: np.ndarray  # (2 measures, 2) the last remainder, before the carry
+    shifts: tuple[np.ndarray, np.ndarray] | None = None  # the last chest, background shifts
+
+
+FOLLOW_PX = 1.5  # blocks follow the camera once it moved them this far (a still one never)
+HOLD_PX = 1.0  # ... and then keep their shift until the camera is this far from it
+MIN_REFRAME_PX = 8  # a redrawn ROI smaller than this (carried out of view) is not used
 
 
 class Engine:
@@ -147,6 +190,9 @@ class Engine:
         self._next_window = 0
         self._min_dt = 0.999 / profile.window.max_fps  # every other frame of 2 × max_fps
         self.on_sample: Callable[[float, np.ndarray], None] | None = None  # taps every row
+        e = profile.ego
+        self.ego = EgoTracker(e.width_px, e.max_features, e.mask_margin) if e.enabled else None
+        self._anchors: dict[int, _Anchor] = {}  # by id() of each tracked subject
 
     @property
     def subject(self) -> Subject | None:
@@ -176,9 +222,11 @@ class Engine:
             )
             frame = resized(frame, self.shape)
         primary = self.tracker.observe(frame, t, self.channel)
+        moved = self._egomotion(frame, t)
         with self.timer.stage("signal"):
             for subject in self.tracker.subjects():
-                row = subject.sample(frame, self.channel)
+                shift, back, ego = self._follow(subject, t, moved)
+                row = subject.sample(frame, self.channel, shift, back)
                 if row is None:
                     continue
                 if not np.isfinite(row).all():
@@ -186,13 +234,109 @@ class Engine:
                     self._warn("frames whose chest blocks held only non-finite pixels dropped")
                     continue
                 series = self._series.setdefault(id(subject), Series(self._min_dt))
-                if not series.add(t, row):
+                if not series.add(t, row, ego):
                     continue
                 if subject is primary:
                     self._dt.append(t)
                     if self.on_sample is not None:
                         self.on_sample(t, row)
         return self._due_windows(t)
+
+    def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float] | None:
+        """Measure the camera's motion up to ``frame`` outside everyone's boxes: whether it
+        was measured and the fit's residual; None without ego-motion or without enough
+        scene to measure it on (``rrmon.egomotion.MIN_SCENE``: a window holding such a
+        frame is judged as from a still camera, as without ego-motion)."""
+        if self.ego is None:
+            return None
+        boxes = []
+        for subject in self.tracker.subjects():
+            rec = subject.record
+            people = rec.people or ([rec.person] if rec.person is not None else [])
+            boxes += [tuple(int(round(v)) for v in p.box) for p in people]
+            if subject.roi is not None:
+                boxes.append(subject.roi)
+        with self.timer.stage("egomotion"):
+            m = self.ego.step(frame, boxes)
+        return (m.ok, m.residual_px) if self.ego.measurable else None
+
+    def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
+        """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
+        ROI was set (the chest's, one for all its blocks; the background's, the chest's
+        plus what the rotation and zoom add at each block), and the sample's ego
+        record: pose, measured, residual, remainder and whether a shift changed.
+
+        The remainder is the chest's displacement by the camera that its signals still
+        carry: what the shift did not follow for block means, all of it for block
+        motion (``BlockMotion`` adds the shift back, so its positions stay smooth).
+        Where the camera zoomed or turned too far for a shift (``ego.max_zoom_pct``,
+        ``ego.max_turn_deg``), the ROI is redrawn where the camera's motion has carried it
+        (the series continues without a step, ``Subject.set_roi``); re-detection every
+        ``pose.redetect_s`` places it anew in any case.
+        """
+        if moved is None or self.ego is None or subject.roi is None:
+            a = self._anchors.get(id(subject))
+            if a is None or a.shifts is None or a.roi != subject.roi:
+                return (0, 0), (0, 0), None
+            kc, back = a.shifts  # unmeasured: the blocks stay where they were
+            full = back + kc if back.ndim == 2 else (0, 0)
+            return (int(kc[0]), int(kc[1])), full, None
+        pose = self.ego.pose.copy()
+        a = self._anchors.get(id(subject))
+        if a is None or a.roi != subject.roi:
+            carry = np.zeros((2, 2)) if a is None else a.carry + a.last
+            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros((2, 2)))
+        rel = pose @ np.linalg.inv(a.pose)
+        _, _, rot, scale = decompose(rel, (0.0, 0.0))
+        e = self.profile.ego
+        if abs(scale - 1.0) > e.max_zoom_pct / 100.0 or abs(rot) > e.max_turn_deg:
+            self._reframe(subject, rel, t)
+            carry = a.carry + a.last
+            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros((2, 2)))
+            rel = np.eye(3)
+        x0, y0, x1, y1 = a.roi
+        c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
+        u = (rel @ c)[:2] - c[:2]
+        kc = _whole(u, a.shifts[0] if a.shifts else None)
+        k = (int(kc[0]), int(kc[1]))
+        # what each measure's signals still carry: block means what the whole-pixel shift
+        # did not follow, block motion all of it (BlockMotion adds the shift back)
+        a.last = np.stack([u - kc, u])
+        back: np.ndarray | tuple[int, int] = (0, 0)
+        grid = subject.background
+        if grid is not None:
+            # the chest's shift, and what the rotation and zoom add farther out
+            extra = (grid.centres - c[:2]) @ (rel[:2, :2] - np.eye(2)).T
+            last = a.shifts[1] if a.shifts and a.shifts[1].shape == extra.shape else None
+            back = _whole(extra, last)
+        shifts = (kc, np.asarray(back))
+        back = back + kc if grid is not None else back
+        stepped = a.shifts is not None and not all(
+            np.array_equal(p, q) for p, q in zip(a.shifts, shifts, strict=True)
+        )
+        a.shifts = shifts
+        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped)
+
+    def _reframe(self, subject: Subject, rel: np.ndarray, t: float) -> None:
+        """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` moved it."""
+        assert subject.roi is not None and self.shape is not None
+        h, w = self.shape
+
+        def moved(box) -> Box:
+            x0, y0, x1, y1 = box
+            c = rel @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
+            s = float(np.hypot(rel[0, 0], rel[1, 0]))
+            hw, hh = s * (x1 - x0) / 2.0, s * (y1 - y0) / 2.0
+            return (
+                int(np.clip(round(c[0] - hw), 0, w - 1)), int(np.clip(round(c[1] - hh), 0, h - 1)),
+                int(np.clip(round(c[0] + hw), 1, w)), int(np.clip(round(c[1] + hh), 1, h)),
+            )  # fmt: skip
+
+        person = subject.record.person
+        person_box = moved(person.box) if person is not None else moved(subject.roi)
+        x0, y0, x1, y1 = roi = moved(subject.roi)
+        if min(x1 - x0, y1 - y0) >= MIN_REFRAME_PX:  # not carried out of the frame
+            subject.set_roi(roi, t, person_box=person_box)
 
     def _discarding(self, t: float) -> bool:
         """Whether a frame at ``t`` falls in the paper's discarded start (§III-C).
@@ -289,9 +433,23 @@ class Engine:
         if reason is not None:
             w = WindowResult.rejected(k, start, end, reason, fps)
             return replace(w, person_id=subject.track_id)
+        signals = subject.signals(np.asarray(series.x))
+        if self.ego is not None and subject.roi is not None and None not in series.ego:
+            assert self.shape is not None
+            poses, ok, res, rem, followed = zip(*series.ego, strict=True)
+            h, wd = self.shape
+            centre = ((wd - 1) / 2.0, (h - 1) / 2.0)
+            rem = np.asarray(rem)  # (n, 2 measures, 2): what each measure's signals carry
+            for i, name in enumerate((INTENSITY, MOTION)):
+                if name in signals:
+                    motion = summarise(
+                        t, np.asarray(poses), np.asarray(ok), np.asarray(res), subject.roi, wd,
+                        centre, remainder=rem[:, i], followed=np.asarray(followed),
+                    )  # fmt: skip
+                    signals[name] = replace(signals[name], ego=motion)
         w, series.history = analyse_window(
             t,
-            subject.signals(np.asarray(series.x)),
+            signals,
             start=start,
             end=end,
             method=self.method,

@@ -22,8 +22,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal
 
 from rrmon.breathing import (
+    PRESENT,
     UNKNOWN,
     BreathingState,
     Event,
@@ -33,9 +35,11 @@ from rrmon.breathing import (
     reference_blocks,
     signal_to_noise,
 )
-from rrmon.config import BreathingConfig, Modality, Profile, Thresholds
+from rrmon.config import BreathingConfig, EgoMotionConfig, Modality, Profile, Thresholds
+from rrmon.egomotion import EgoMotionSummary
 from rrmon.extract import INTENSITY, MOTION, BlockSignals
 from rrmon.filtering import (
+    band_edges_hz,
     bandpass,
     remove_common,
     resample_uniform,
@@ -79,6 +83,7 @@ class WindowMethod:
     cross_window_tolerance: float
     cross_window_support: float
     breathing: BreathingConfig
+    ego: EgoMotionConfig = EgoMotionConfig()
 
     @property
     def settle_s(self) -> float:
@@ -117,6 +122,7 @@ class WindowMethod:
             cross_window_tolerance=r.cross_window_tolerance,
             cross_window_support=r.cross_window_support,
             breathing=profile.breathing,
+            ego=profile.ego,
         )
 
 
@@ -142,7 +148,11 @@ class WindowResult:
 
     Times are seconds on the engine's clock (from the input's first frame). ``breathing``
     and the amplitude fields come from ``rrmon.breathing`` (signal units: block intensity);
-    ``events`` are the apnea/hypopnea events this window confirmed or ended;
+    ``events`` are the apnea/hypopnea events this window confirmed or ended; the
+    ``motion_*`` fields the camera's own motion at the chest over the window
+    (``MotionCheck``; None without a measurement): rms displacement, rotation and zoom
+    ranges, the fit's residual, the motion's dominant frequency and the share of the
+    chest's in-band power it explained; ``camera_moving`` whether it counted as moving;
     ``person_id`` is the person's identity with ``--people all`` (None for the single
     subject: the report's windows stay as they were). ``trace_t``,
     ``trace_y`` are the newest stretch of the breathing signal in its own units at
@@ -171,6 +181,13 @@ class WindowResult:
     snr: float | None = None
     expected_excursion: float | None = None
     expected_snr: float | None = None
+    camera_moving: bool | None = None
+    motion_rms_px: float | None = None
+    motion_rotation_deg: float | None = None
+    motion_scale_pct: float | None = None
+    motion_residual_px: float | None = None
+    motion_hz: float | None = None
+    motion_explained: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -210,6 +227,13 @@ class WindowResult:
             "snr": _sig(self.snr),
             "expected_excursion": _sig(self.expected_excursion),
             "expected_snr": _sig(self.expected_snr),
+            "camera_moving": self.camera_moving,
+            "motion_rms_px": rounded(self.motion_rms_px, 3),
+            "motion_rotation_deg": rounded(self.motion_rotation_deg, 3),
+            "motion_scale_pct": rounded(self.motion_scale_pct, 3),
+            "motion_residual_px": rounded(self.motion_residual_px, 3),
+            "motion_hz": rounded(self.motion_hz, 3),
+            "motion_explained": rounded(self.motion_explained, 4),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
@@ -296,6 +320,7 @@ def analyse_window(
     px_per_m: float | None = None,
     index: int = 0,
     whole_trace: bool = True,
+    motion: EgoMotionSummary | None = None,
 ) -> tuple[WindowResult, WindowHistory]:
     """Judge the window ``[start, end]`` and estimate its rate (paper §III-C…E).
 
@@ -308,7 +333,9 @@ def analyse_window(
         ``motion``), each with the blocks away from the subject (their leading common
         modes are removed from the chest with ``signal.background_components``, and they
         calibrate the noise floor) and the blocks' sensitivity to a shift. With several,
-        the window uses the one standing highest above its noise (``choose_measure``).
+        the window uses the one ``choose_measure`` picks. A measure's ``ego`` is the
+        camera's own motion at the chest over the same samples (``rrmon.egomotion``): a
+        moving window is cleaned of it and judged by ``motion_gate``.
     start, end : the window's bounds in seconds.
     method : the settings, ``WindowMethod.from_profile``.
     history : what the windows before left (``WindowHistory``); a fresh one for the first.
@@ -318,6 +345,8 @@ def analyse_window(
     index : the window's number, carried into the result.
     whole_trace : keep the whole window in the figure trace (the first window of a
         run), or only its newest step.
+    motion : the camera's motion for measures that carry none of their own (an array
+        ``x``), or None for a camera taken as still.
 
     Returns the window and the history for the next window.
 
@@ -346,20 +375,29 @@ def analyse_window(
     # the grid's rate is bounded whatever the timestamps claim (the band ends near 1 Hz)
     fps = min(fps, method.max_fps)
     n_win = int(round(method.window_s * fps)) + 1
-    raw, back, amps = {}, {}, {}
+    raw, back, before, amps, moves = {}, {}, {}, {}, {}
     for name, s in signals.items():
-        grid_t, raw[name] = resample_uniform(ts, s.chest[seg], fps, t_first, end)
-        back[name] = None
+        grid_t, xu = resample_uniform(ts, s.chest[seg], fps, t_first, end)
+        bu = None
         if s.background is not None:
-            back[name] = resample_uniform(ts, s.background[seg], fps, t_first, end)[1]
+            bu = resample_uniform(ts, s.background[seg], fps, t_first, end)[1]
+        ego = s.ego if s.ego is not None else motion
+        moves[name] = mc = motion_check(ego, start, end, method.ego) if ego is not None else None
+        before[name] = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
+        if mc is not None and mc.moving:
+            assert ego is not None
+            regressors = motion_regressors(ego, fps, t_first, end)
+            xu = compensate_motion(xu, regressors)
+            bu = None if bu is None else compensate_motion(bu, regressors)
+        raw[name], back[name] = xu, bu
         amps[name] = measure_amplitude(
             grid_t[-n_win:],
-            raw[name],
+            xu,
             fps,
             method.band_bpm,
             order=method.filter_order,
             smooth_s=method.breathing.smooth_s,
-            background=back[name],
+            background=bu,
         )
     grid_t = grid_t[-n_win:]
     verdicts = {}
@@ -374,6 +412,12 @@ def analyse_window(
             )
         else:
             top = top_k_by_energy(filt, method.top_k)
+        mc = moves[name]
+        if mc is not None and mc.moving:
+            share = explained_share(
+                before[name][:, top], filt[:, top], fps, method.band_bpm, method.welch_segment_s
+            )
+            moves[name] = dataclasses.replace(mc, explained=share)
         v = judge(filt[:, top], fps, method, history.rates)
         if v.accepted and signal_to_noise(amps[name], method.top_k) < 1.0:
             # a periodicity with less in-band power than noise alone puts there
@@ -443,7 +487,183 @@ def analyse_window(
         trace_t=trace_t,
         trace_y=trace_y,
     )
+    if moves[measure] is not None:
+        after = WindowHistory(rates, breathing)
+        return with_motion(result, history, after, moves[measure], method.ego)
     return result, WindowHistory(rates=rates, breathing=breathing)
+
+
+@dataclass(frozen=True, slots=True)
+class MotionCheck:
+    """The camera's motion at the chest over one window (``rrmon.egomotion``).
+
+    ``moving``: its rms displacement ``rms_px`` exceeds ``ego.moving_fraction`` of the
+    frame width, or the blocks' shift that follows it changed during the samples the
+    window filters (their signals then carry the shift's steps, which only the fit
+    removes);
+    ``rotation_deg`` and ``scale_pct`` are the ranges of its rotation and zoom,
+    ``residual_px`` the similarity fit's median residual, ``hz`` the dominant frequency
+    of the displacement, ``lost`` the share of frames without an estimate and
+    ``explained`` (moving windows only) the share of the selected chest blocks' in-band
+    power that the camera's motion accounted for.
+    """
+
+    moving: bool
+    rms_px: float
+    rotation_deg: float
+    scale_pct: float
+    residual_px: float | None
+    hz: float | None
+    lost: float
+    explained: float | None = None
+
+
+def motion_check(
+    motion: EgoMotionSummary, start: float, end: float, cfg: EgoMotionConfig
+) -> MotionCheck:
+    """Summarise the camera's motion inside ``[start, end]``; moving or not."""
+    w = motion.within(start, end)
+    rms = w.rms_px
+    return MotionCheck(
+        moving=rms > cfg.moving_fraction * motion.width_px or bool(motion.followed.any()),
+        rms_px=rms,
+        rotation_deg=w.rotation_range_deg,
+        scale_pct=w.scale_change_pct,
+        residual_px=w.median_residual_px,
+        hz=w.dominant_hz(),
+        lost=w.lost,
+    )
+
+
+def motion_regressors(
+    motion: EgoMotionSummary, fs: float, t_first: float, end: float
+) -> np.ndarray:
+    """The camera's motion on a window's uniform grid (``resample_uniform``): the chest's
+    displacement that the blocks' whole-pixel shift did not follow (x, y), the rotation
+    and the zoom, one column each."""
+    cols = np.column_stack([motion.remainder, motion.rotation_deg, motion.scale])
+    if motion.t.size < 2:
+        n = int(np.floor((end - t_first) * fs * (1 + 1e-6))) + 1
+        return np.zeros((n, cols.shape[1]))
+    return resample_uniform(motion.t, cols, fs, t_first, end)[1]
+
+
+def compensate_motion(x: np.ndarray, regressors: np.ndarray) -> np.ndarray:
+    """The block signals ``x`` (N, c) without what the camera's motion explains.
+
+    A block's intensity, or its measured displacement, follows a small displacement of
+    the picture linearly, with a gain of its own (its gradient; its distance from the
+    chest's centre for a rotation or zoom; for a subject nearer than the scene, the
+    parallax), so one least-squares fit per block on the motion's ``regressors`` (N, m)
+    (``motion_regressors``), both detrended, removes the camera's motion at every
+    frequency (``rrmon.filtering.remove_common`` with every regressor as a mode): the
+    gait, its footfall jolts, and their in-band irregularity and subharmonics, as far as
+    they act linearly. At every frequency, not only in the band: the noise floor is read
+    above the band (``rrmon.breathing``), where a gait's harmonics would otherwise pass
+    for sensor noise. Over a window's N samples of the whole bandwidth, the fit takes
+    about m/N of a signal the camera does not move.
+    """
+    xd = signal.detrend(x, axis=0)
+    return remove_common(xd, signal.detrend(regressors, axis=0), regressors.shape[1])
+
+
+def explained_share(
+    before: np.ndarray,
+    after: np.ndarray,
+    fs: float,
+    band_bpm: tuple[float, float],
+    segment_s: float,
+) -> float:
+    """Share of the in-band power of ``before`` (n, k) that its cleaning removed (0–1).
+
+    Read from Welch spectra (Hann segments of ``segment_s``), not from the samples: a
+    zero-phase filter's edge leaves a strong out-of-band motion (a 2 Hz gait) a transient
+    at the window's end that the fit removes exactly (it is linear) and that should not
+    count as camera motion in the band.
+    """
+    n = before.shape[0]
+    nper = max(8, min(n, int(round(segment_s * fs))))
+    f, p = signal.welch(np.concatenate([before - after, after], 1), fs=fs, nperseg=nper, axis=0)
+    lo, hi = band_edges_hz(band_bpm, fs)
+    inb = (f >= lo) & (f <= hi)
+    k = before.shape[1]
+    removed, left = float(p[inb, :k].sum()), float(p[inb, k:].sum())
+    return 0.0 if removed + left <= 0 else removed / (removed + left)
+
+
+def motion_gate(check: MotionCheck, cfg: EgoMotionConfig) -> Reason | None:
+    """``camera_motion`` where the compensation cannot vouch for the chest signal.
+
+    While the camera moves, a window gives no rate where the camera's motion explained
+    at least ``max_explained`` of the selected chest blocks' in-band power (what is
+    left is as much the camera's non-linear remainder as the chest's), or where more
+    than ``max_lost`` of its frames have no motion estimate (their motion could not be
+    removed), or where the camera zoomed or turned by more than ``max_zoom_pct`` or
+    ``max_turn_deg`` (an approach: the chest ROI was redrawn during the window, so no one
+    gain per block holds across it). The threshold is physical, not tuned: if the fit
+    leaves up to a tenth of the camera's in-band motion (a gain off by 10 %), a camera
+    that carried nine tenths of the power leaves a remainder a third of the chest's
+    amplitude, as strong as a breath can stand beside and still be read correctly.
+    """
+    if not check.moving:
+        return None
+    if (check.explained or 0.0) >= cfg.max_explained or check.lost > cfg.max_lost:
+        return Reason.CAMERA_MOTION
+    if check.scale_pct > cfg.max_zoom_pct or check.rotation_deg > cfg.max_turn_deg:
+        return Reason.CAMERA_MOTION
+    return None
+
+
+_BREATHING_REASONS = (
+    Reason.APNEA,
+    Reason.APNEA_ONSET,
+    Reason.BREATHING_RESUMED,
+    Reason.BREATHING_ABSENT,
+)
+
+
+def with_motion(
+    result: WindowResult,
+    before: WindowHistory,
+    after: WindowHistory,
+    check: MotionCheck,
+    cfg: EgoMotionConfig,
+) -> tuple[WindowResult, WindowHistory]:
+    """The window with its motion fields and the gate applied, and the next history.
+
+    A moving window never concludes ``absent`` or an apnea (the camera moved the chest
+    signal's amplitude): its breathing verdict is ``unknown`` unless it is ``present``,
+    breathing reasons become ``camera_motion``, and the breathing baseline and events
+    stay as they were before it. One that ``motion_gate`` blocks gives no rate either.
+    """
+    fields = dict(
+        camera_moving=check.moving,
+        motion_rms_px=check.rms_px,
+        motion_rotation_deg=check.rotation_deg,
+        motion_scale_pct=check.scale_pct,
+        motion_residual_px=check.residual_px,
+        motion_hz=check.hz,
+        motion_explained=check.explained,
+    )
+    if not check.moving:
+        return dataclasses.replace(result, **fields), after
+    blocked = motion_gate(check, cfg) is not None
+    reason = result.reason
+    if blocked or reason in _BREATHING_REASONS:
+        reason = Reason.CAMERA_MOTION
+    accepted = result.accepted and not blocked
+    moved = dataclasses.replace(
+        result,
+        **fields,
+        accepted=accepted,
+        rr_bpm=result.rr_bpm if accepted else None,
+        harmonic_correction=result.harmonic_correction if accepted else "",
+        reason=reason,
+        breathing=result.breathing if result.breathing == PRESENT and not blocked else UNKNOWN,
+        events=(),
+    )
+    rates = after.rates if accepted else before.rates
+    return moved, WindowHistory(rates=rates, breathing=before.breathing)
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,6 +45,7 @@ from rrmon.extract import (
     BlockGrid,
     BlockMotion,
     BlockSignals,
+    Shift,
     background_grid,
     chest_grid,
     expand,
@@ -173,6 +174,11 @@ class Subject:
         return self._background.size if self._background is not None else 0
 
     @property
+    def background(self) -> BlockGrid | None:
+        """The background blocks (None without enough of them)."""
+        return self._background
+
+    @property
     def roi_px(self) -> int | None:
         """The smaller side of the chest ROI in pixels (None before there is one)."""
         if self.roi is None:
@@ -207,13 +213,17 @@ class Subject:
             if self._background is not None:
                 self._motion[1].regrid(self._background)
 
-    def sample(self, frame: Frame, channel: Channel) -> np.ndarray | None:
+    def sample(
+        self, frame: Frame, channel: Channel, shift: Shift = (0, 0), back_shift: Shift = (0, 0)
+    ) -> np.ndarray | None:
         """One sample row, or None without an ROI: for each of ``measures`` in turn, the
         chest blocks then the background blocks.
 
         ``intensity`` is the blocks' mean ``channel`` (paper §III-C), re-anchored after an
         ROI move so that the series continues without a step; ``motion`` their cumulative
         vertical displacement (``rrmon.extract.BlockMotion``), continuous by construction.
+        The chest blocks are moved by the whole pixels ``shift`` and the background's by
+        ``back_shift`` (the camera's motion since the ROI was set, ``rrmon.egomotion``).
         A row holding non-finite values is returned as it is, for the caller to drop.
         """
         if self._grid is None:
@@ -223,19 +233,21 @@ class Subject:
             self._sensitivity_pending = False
         parts = []
         if INTENSITY in self.measures:
-            parts.append(self._intensity(frame, channel))
+            parts.append(self._intensity(frame, channel, shift, back_shift))
         if self._motion is not None:
             chest, back = self._motion
-            parts.append(chest.step(frame))
+            parts.append(chest.step(frame, shift))
             if self._background is not None:
-                parts.append(back.step(frame))
+                parts.append(back.step(frame, back_shift))
         return np.concatenate(parts)
 
-    def _intensity(self, frame: Frame, channel: Channel) -> np.ndarray:
+    def _intensity(
+        self, frame: Frame, channel: Channel, shift: Shift, back_shift: Shift
+    ) -> np.ndarray:
         assert self._grid is not None
-        row = sample_frame(frame, self._grid, channel)
+        row = sample_frame(frame, self._grid, channel, shift)
         if self._background is not None:
-            row = np.concatenate([row, sample_frame(frame, self._background, channel)])
+            row = np.concatenate([row, sample_frame(frame, self._background, channel, back_shift)])
         if not np.isfinite(row).all():
             return row
         if self._anchor_pending:

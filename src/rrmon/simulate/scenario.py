@@ -24,7 +24,13 @@ Sidecar (``OUT.json``), all coordinates in frame pixels (x0, y0, x1, y1 exclusiv
   subject, box, torso_box, chest_box, keypoints, keypoints_visible, px_per_mm,
   shoulder_hip_px, breathing, truth: {breathing, expected_rr_bpm, rate_bpm, phase,
   max_rise_mm}, motion: {heart_bpm, cardiac_mm, sway_rms_mm}}``;
-* ``light``: environment, lux, mean noise σ, exposure, per-second brightness.
+* ``light``: environment, lux, mean noise σ, exposure, per-second brightness;
+* ``robot_motion`` (with ``Scenario.robot`` other than ``none``): the kind, platform,
+  its figures (``rrmon.simulate.robot.Gait``) and the per-frame truth ``frames``
+  (``dx_px``, ``dy_px``, ``rotation_deg``, ``scale`` against the first frame,
+  ``distance_m``, ``moving``); the geometry above is that of the rendered still view,
+  which frame *i* shows moved by its motion: for an approach, the view where it ends
+  (``approach_to_m``; the frames before are that view zoomed out by ``distance_m(t)``).
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ from rrmon.simulate.motion import exposed_shake, illumination_drift
 from rrmon.simulate.person import L_HIP, L_SHOULDER, R_HIP, R_SHOULDER, Subject, load_subject
 from rrmon.simulate.physiology import BodyMotion, body_motion
 from rrmon.simulate.render import Renderer
+from rrmon.simulate.robot import PLATFORMS, CameraPath, RobotMotion, camera_path
 from rrmon.simulate.scene import Placement, place
 from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
 from rrmon.simulate.spec import PersonSpec, Scenario
@@ -209,7 +216,11 @@ def _render(
     and return its sidecar document."""
     started = time.perf_counter()
     env = ENVIRONMENTS[scenario.environment]
-    actors = _cast(scenario, camera, breaths)
+    # an approach is rendered where it ends and zoomed out before (rrmon.simulate.robot)
+    shown = scenario if scenario.robot.kind != "approach" else replace(
+        scenario, distance_m=scenario.robot.approach_to_m
+    )  # fmt: skip
+    actors = _cast(shown, camera, breaths)
     primary = actors[0]
     far = max(a.placement.distance_m for a in actors)
     var = scenario.variation
@@ -243,6 +254,13 @@ def _render(
         rises.append(rise)
         sways.append(sway)
         reach.append(float(np.abs(rise).max()) * per_mm + float(np.abs(sway).max()) + 1.0)
+    path = camera_path(
+        scenario.robot, camera.platform, times, camera.focal_px, scenario.distance_m, scenario.seed
+    )
+    zoom = shown.distance_m / scenario.distance_m  # the rendered view against the first
+    warps = (
+        None if scenario.robot.kind == "none" else _warps(path, zoom, camera.width, camera.height)
+    )
     renderer = Renderer(camera, placed, layers, scenario.seed, reach)
     target = writer_path or out
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -257,6 +275,7 @@ def _render(
                 shake[i],
                 float(gain[i]),
                 float(noise[i]),
+                None if warps is None else warps[i],
             )
             if i % max(1, int(camera.fps)) == 0 or i == n - 1:
                 brightness[i] = (float(buf[:h].mean()) - 16.0) * 255.0 / 219.0
@@ -325,6 +344,27 @@ def _render(
             "brightness_per_second": per_second_b,
         },
         "render_s": round(elapsed, 3),
+    } | ({} if warps is None else {"robot_motion": _robot_doc(scenario.robot, camera, path)})
+
+
+def _warps(path: CameraPath, zoom: float, width: int, height: int) -> np.ndarray:
+    """(n, 2, 3) similarity of each frame about the image centre (rendered view → frame);
+    ``zoom`` is the rendered view's scale against the first frame's."""
+    c = ((width - 1) / 2.0, (height - 1) / 2.0)
+    th = np.radians(path.rotation_deg)
+    scale = path.scale * zoom
+    a, b = scale * np.cos(th), scale * np.sin(th)
+    tx = c[0] + path.dx - a * c[0] + b * c[1]
+    ty = c[1] + path.dy - b * c[0] - a * c[1]
+    return np.stack([np.stack([a, -b, tx], 1), np.stack([b, a, ty], 1)], 1)
+
+
+def _robot_doc(robot: RobotMotion, camera: Camera, path: CameraPath) -> dict[str, Any]:
+    return {
+        **asdict(robot),
+        "platform": camera.platform,
+        "figures": asdict(PLATFORMS[camera.platform]),
+        "frames": path.to_dict(),
     }
 
 

@@ -15,6 +15,7 @@ from rrmon.errors import UsageError
 from rrmon.simulate.cameras import CAMERAS, Camera, camera_for
 from rrmon.simulate.lying import COVERS, HEADS, ORIENTATIONS
 from rrmon.simulate.randomize import Variation
+from rrmon.simulate.robot import RobotMotion
 from rrmon.simulate.scene import POSES
 from rrmon.simulate.sensors import ENVIRONMENTS
 
@@ -109,6 +110,9 @@ class Scenario:
     variation:
         Garment, room, compression, noise, defocus and light of the session
         (``rrmon.simulate.randomize``); ``None`` renders the default look.
+    robot:
+        What the robot does (``rrmon.simulate.robot``): ``none`` keeps the camera on a
+        standing robot (vibration only); trot, approach, wheeled or pan move it.
     """
 
     modality: Modality = Modality.RGB
@@ -129,6 +133,7 @@ class Scenario:
     others: tuple[PersonSpec, ...] = ()
     sway: float = 1.0
     variation: Variation | None = None
+    robot: RobotMotion = RobotMotion()
 
     def validated(self) -> Scenario:
         """This scenario, checked; raises ``UsageError`` with a message for a person."""
@@ -174,6 +179,7 @@ class Scenario:
             other.validated(self.duration_s)
         if self.variation is not None:
             self.variation.validated()
+        self.robot.validated(self.distance_m, self.resolved_camera().platform)
         return self
 
     def resolved_camera(self) -> Camera:

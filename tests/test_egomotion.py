@@ -1,0 +1,209 @@
+"""Known-answer tests of the camera's own motion (rrmon.egomotion)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from rrmon.egomotion import EgoTracker, decompose, phase_shift, scene_mask, similarity_matrix
+from rrmon.frames import ArrayFrame
+
+W, H = 640, 360
+CENTRE = ((W - 1) / 2.0, (H - 1) / 2.0)
+
+
+def texture(seed: int = 0) -> np.ndarray:
+    """A scene with corners at many scales: blurred noise plus some rectangles."""
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (H, W)).astype(np.float32), (0, 0), 2.5)
+    img = (img - img.mean()) * 4.0 + 128.0
+    for _ in range(60):
+        x, y = rng.integers(0, W - 40), rng.integers(0, H - 40)
+        cv2.rectangle(
+            img, (int(x), int(y)), (int(x) + 25, int(y) + 18), float(rng.uniform(0, 255)), -1
+        )
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def warped(img: np.ndarray, dx: float, dy: float, rot: float, scale: float) -> np.ndarray:
+    m = similarity_matrix(dx, dy, rot, scale, CENTRE)[:2]
+    return cv2.warpAffine(img, m, (W, H), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def measured(dx: float, dy: float, rot: float, scale: float, people=()):
+    img = texture()
+    tracker = EgoTracker(width_px=320)
+    assert tracker.step(ArrayFrame(0.0, img), list(people)).method == "reference"
+    return tracker.step(ArrayFrame(0.1, warped(img, dx, dy, rot, scale)), list(people))
+
+
+@pytest.mark.parametrize(
+    ("dx", "dy", "rot", "scale"),
+    [(3.3, -1.7, 0.0, 1.0), (0.0, 0.0, 0.6, 1.0), (0.0, 0.0, 0.0, 1.012), (-2.2, 4.1, -0.4, 0.99)],
+)
+def test_known_motion_is_recovered(dx, dy, rot, scale):
+    m = measured(dx, dy, rot, scale)
+    assert m.ok and m.method == "features" and m.inliers >= 50
+    assert abs(m.dx - dx) < 0.1 and abs(m.dy - dy) < 0.1
+    assert abs(m.rotation_deg - rot) < 0.05
+    assert abs(m.scale - scale) < 0.002
+    assert m.residual_px < 0.5
+
+
+def test_people_are_left_out():
+    """A person moving on their own inside their box does not pull the estimate."""
+    img = texture()
+    cur = warped(img, 1.5, 0.0, 0.0, 1.0)
+    box = (200, 60, 420, 330)
+    cur[60:330, 200:420] = warped(img, -6.0, 5.0, 0.0, 1.0)[60:330, 200:420]
+    tracker = EgoTracker(width_px=320)
+    tracker.step(ArrayFrame(0.0, img), [box])
+    m = tracker.step(ArrayFrame(0.1, cur), [box])
+    assert abs(m.dx - 1.5) < 0.1 and abs(m.dy) < 0.1
+
+
+def test_pose_accumulates_across_key_frames():
+    """A steady drift well past the key frame's renewal stays unbiased (no random walk)."""
+    img = texture()
+    tracker = EgoTracker(width_px=320)
+    for i in range(40):
+        tracker.step(ArrayFrame(i / 10, warped(img, 1.0 * i, 0.3 * i, 0.0, 1.0)), [])
+    dx, dy, rot, s = decompose(tracker.pose, CENTRE)
+    assert abs(dx - 39.0) < 0.3 and abs(dy - 11.7) < 0.3 and abs(rot) < 0.05 and abs(s - 1) < 0.002
+
+
+def test_phase_correlation_fallback():
+    img = texture()
+    small = cv2.resize(img, (320, 180), interpolation=cv2.INTER_AREA)
+    cur = cv2.resize(warped(img, 4.0, -2.0, 0.0, 1.0), (320, 180), interpolation=cv2.INTER_AREA)
+    mask = scene_mask(small.shape, [], 0.5, 0.25)
+    m = phase_shift(small, cur, mask, CENTRE, 0.5)
+    assert m.method == "phase" and abs(m.dx - 4.0) < 0.2 and abs(m.dy + 2.0) < 0.2
+
+
+def test_featureless_frame_gives_no_estimate():
+    flat = np.full((H, W), 90, np.uint8)
+    tracker = EgoTracker()
+    tracker.step(ArrayFrame(0.0, flat), [])
+    assert not tracker.step(ArrayFrame(0.1, flat), []).ok
+    assert np.allclose(tracker.pose, np.eye(3))
+
+
+# ---------------------------------------------------------------- the gate (rrmon.window)
+
+FS = 10.0
+
+
+def camera(t: np.ndarray, seed: int, in_band: float) -> np.ndarray:
+    """A trotting camera's displacement (px, x and y): a 2 Hz step with its harmonic and
+    an irregular sway of ``in_band`` px inside the respiratory band."""
+    rng = np.random.default_rng(seed)
+    bob = 2.0 * np.sin(2 * np.pi * 2.0 * t) + 0.5 * np.sin(2 * np.pi * 4.0 * t + 1.0)
+    f, p = rng.uniform(0.15, 0.5, 3), rng.uniform(0, 6.3, 3)
+    sway = np.sin(2 * np.pi * f[0] * t + p[0]) + 0.3 * np.sin(
+        2 * np.pi * f[1:, None] * t + p[1:, None]
+    ).sum(0)
+    return np.stack([0.3 * bob + 0.5 * in_band * sway, bob + in_band * sway], axis=1)
+
+
+def summary(t: np.ndarray, shift: np.ndarray):
+    from rrmon.egomotion import EgoMotionSummary
+
+    n = t.size
+    return EgoMotionSummary(
+        t,
+        shift,
+        np.zeros(n),
+        np.ones(n),
+        np.ones(n, bool),
+        np.full(n, 0.05),
+        60.0,
+        640,
+        shift,
+        np.zeros(n, bool),
+    )
+
+
+def chest(t: np.ndarray, shift: np.ndarray, breathing: float, seed: int) -> np.ndarray:
+    """64 block signals that see the camera through gains of their own (their gradients)
+    and, if ``breathing`` > 0, a 15 BPM breath."""
+    rng = np.random.default_rng(seed + 1)
+    gains = rng.normal(0.0, 1.0, (2, 64))
+    breath = breathing * np.sin(2 * np.pi * 0.25 * t)[:, None] * rng.uniform(0.5, 1.0, 64)
+    return shift @ gains + breath + 0.05 * rng.standard_normal((t.size, 64))
+
+
+def analysed(x, t, motion=None):
+    from rrmon.config import Modality, load_profile
+    from rrmon.window import WindowMethod, analyse_window
+
+    m = WindowMethod.from_profile(load_profile(), Modality.RGB)
+    return analyse_window(t, x, start=10.0, end=25.0, method=m, motion=motion)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_moving_camera_without_breathing_gives_no_rate(seed):
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=1.0)
+    x = chest(t, shift, breathing=0.0, seed=seed)
+    w, history = analysed(x, t, summary(t, shift))
+    assert w.camera_moving and not w.accepted and w.rr_bpm is None
+    assert w.reason == "camera_motion" and w.breathing == "unknown"
+    assert w.motion_explained is not None and w.motion_explained > 0.9
+    assert history.breathing == type(history.breathing)()  # the baseline did not advance
+
+
+def test_unmeasured_motion_is_what_gets_a_rate():
+    """The same window without its motion: the camera's sway passes for breathing (the
+    lie the gate exists for), so the test above cannot pass by itself."""
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, 0, in_band=1.0)
+    w, _ = analysed(chest(t, shift, breathing=0.0, seed=0), t)
+    assert w.accepted and w.camera_moving is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_breathing_under_gait_bob_gives_its_rate(seed):
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=0.15)
+    x = chest(t, shift, breathing=0.4, seed=seed)
+    w, _ = analysed(x, t, summary(t, shift))
+    assert w.camera_moving and w.accepted, w.reason
+    assert abs(w.rr_bpm - 15.0) < 1.0
+    assert w.motion_hz == pytest.approx(2.0, abs=0.1)
+
+
+def test_still_camera_is_judged_as_without_motion():
+    t = np.arange(0, 25, 1 / FS)
+    rng = np.random.default_rng(3)
+    still = 0.03 * rng.standard_normal((t.size, 2))  # the estimate's own noise
+    x = chest(t, np.zeros((t.size, 2)), breathing=0.4, seed=3)
+    with_m, _ = analysed(x, t, summary(t, still))
+    without, _ = analysed(x, t)
+    assert with_m.camera_moving is False
+    assert (with_m.accepted, with_m.rr_bpm, with_m.reason) == (
+        without.accepted,
+        without.rr_bpm,
+        without.reason,
+    )
+
+
+# ---------------------------------------------------------------- blocks that follow the camera
+
+
+def test_shifted_blocks_read_the_moved_picture():
+    from rrmon.extract import BlockMotion, block_grid, sample_frame
+
+    img = texture().astype(np.float32)
+    grid = block_grid((200, 100, 360, 260), (H, W), 4, 20)
+    moved = np.roll(img, (3, -5), axis=(0, 1))  # the picture moved down 3, left 5
+    still = sample_frame(ArrayFrame(0.0, img), grid, "gray")
+    assert np.allclose(sample_frame(ArrayFrame(0.1, moved), grid, "gray", (-5, 3)), still)
+    assert not np.allclose(sample_frame(ArrayFrame(0.1, moved), grid, "gray"), still)
+    # block motion: a shift that follows the camera leaves the measured position smooth
+    motion = BlockMotion()
+    motion.regrid(grid)
+    motion.step(ArrayFrame(0.0, img))
+    pos = motion.step(ArrayFrame(0.1, warped(img.astype(np.uint8), 0.0, 3.2, 0.0, 1.0)), (0, 3))
+    assert np.median(pos) == pytest.approx(3.2, abs=0.15)
