@@ -25,14 +25,19 @@ nav:
   - The method: method.md
   - Lying subjects: lying.md
   - Breathing and apnea: breathing.md
+  - Triage reports and the casualty board: triage.md
+  - When the robot moves: motion.md
   - Several people: people.md
   - Far and dark: far-and-dark.md
   - Live monitoring: monitor.md
+  - Sources and clocks: sources-and-clocks.md
+  - Outputs and signals: outputs-and-signals.md
   - ROS 2 and Foxglove: ros2.md
   - Simulator: simulator.md
   - Study evaluation: evaluation.md
   - Telemetry: telemetry.md
   - Speed and memory: speed.md
   - Benchmarks: benchmarks.md
+  - Held-out benchmark: heldout.md
   - Development: development.md
   - Architecture: architecture.md
