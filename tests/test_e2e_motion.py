@@ -22,8 +22,11 @@ def _video(tmp_path, name: str, **kw):
     return path, simulate(sc, path)
 
 
+EGO = {"ego": {"enabled": True}}  # opt-in until it holds on noisy scenes (config.py)
+
+
 def _report(path) -> dict:
-    report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot"))
+    report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot", overrides=EGO))
     return json.loads(json.dumps(report, allow_nan=False))
 
 
@@ -71,7 +74,8 @@ def test_camera_path_truth():
 
 def test_profile_has_the_ego_motion_settings():
     ego = load_profile("spot").ego
-    assert ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
+    assert not ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
+    assert load_profile("spot", overrides=EGO).ego.enabled
 
 
 def test_monitor_says_when_the_robot_moves_and_settles(tmp_path):
@@ -83,7 +87,7 @@ def test_monitor_says_when_the_robot_moves_and_settles(tmp_path):
     # the first 3 s are discarded at 10 fps (signal.discard_max_s): it sets off after them
     robot = RobotMotion("approach", approach_to_m=3.0, approach_start_s=5.0)
     path, _ = _video(tmp_path, "approach", distance_m=4.5, breathing="steady:15", robot=robot)
-    profile = load_profile("spot")
+    profile = load_profile("spot", overrides=EGO)
     records: list[dict] = []
 
     class Collect:

@@ -351,6 +351,16 @@ class BreathingState:
     event: Event | None = None
     events_seen: int = 0
     floor_windows: int = 0
+    seen: tuple[str, ...] = ()  # the measure each baseline window's rate came from
+
+    def reader(self) -> str | None:
+        """The measure the subject's breathing was seen in: the one most baseline windows
+        took their rate from (the latest on a tie), None without a baseline."""
+        if not self.seen or not self.baseline_of(self.seen[-1]):
+            return None
+        counts = {m: self.seen.count(m) for m in self.seen}
+        best = max(counts.values())
+        return next(m for m in reversed(self.seen) if counts[m] == best)
 
     def baseline_of(self, measure: str) -> tuple[np.ndarray, ...]:
         """The baseline windows' per-block excess power in ``measure``."""
@@ -399,8 +409,8 @@ def check_breathing(
     measure's SQI decision (paper §III-D); ``measure`` is the one the window's rate comes
     from; ``limits`` each measure's ``detectability``. Each measure keeps its own
     baseline, joined only by windows that measure plainly saw breathing in; the drop is
-    read in the measure whose baseline stands highest above this window's noise (the
-    one that can tell a drop best).
+    read in the measure the baseline windows took their rates from (``reader``): where
+    the subject's breathing was seen, not where a drift happens to stand high.
     ``k`` is the number of reference blocks (the paper's top-k); ``settle_s`` how far
     behind the window's end the event rule examines samples (the smoothed envelope needs
     that much of the future); ``baseline_windows`` how many windows make a baseline.
@@ -414,14 +424,12 @@ def check_breathing(
     seen = [lim for lim in limits.values() if lim is not None]
     visible = any(lim.detectable for lim in seen)
     quiet = False
-    drops = [
-        _drop(amps[m], state.baseline_of(m), k, cfg.floor_ratio, accepted[m])
-        for m in amps
-        if state.baseline_of(m)
-    ]
-    if drops:
-        # the measure whose baseline stands highest above today's noise reads the drop
-        ratio_t, ratio, _ = max(drops, key=lambda d: d[2])
+    reader = state.reader()
+    if reader is not None and reader in amps:
+        # the drop is read in the measure the subject's breathing was seen in
+        ratio_t, ratio = _drop(
+            amps[reader], state.baseline_of(reader), k, cfg.floor_ratio, accepted[reader]
+        )
     else:
         quiet = visible and all(_at_floor(a, cfg) for a in amps.values())
         if quiet and (state.floor_windows or state.event is not None):
@@ -449,7 +457,13 @@ def check_breathing(
             joined[m] = (*joined[m], amps[m].excess)[-baseline_windows:]
         if plain:
             baseline = tuple((m, b) for m, b in joined.items() if b)
-            new = replace(new, baseline=baseline, snr_baseline=max(plain.values()))
+            took = (*new.seen, measure) if measure in plain else new.seen
+            new = replace(
+                new,
+                baseline=baseline,
+                snr_baseline=max(plain.values()),
+                seen=took[-baseline_windows:],
+            )
     check = BreathingCheck(
         state=verdict,
         reason=reason,
@@ -469,15 +483,16 @@ def _drop(
     k: int,
     floor_ratio: float,
     periodic: bool,
-) -> tuple[np.ndarray, float, float]:
-    """Excursion over the baseline's: per sample (smoothed envelope), for the window, and
-    the baseline's excess over this window's noise floor (how well it can tell a drop).
+) -> tuple[np.ndarray, float]:
+    """Excursion over the baseline's: per sample (smoothed envelope) and for the window.
 
     Read on the baseline's ``k`` strongest blocks, as √(excess power / baseline excess
     power), median over the blocks; the excess is the power above the noise floor. A
     sample whose envelope lies within ``floor_ratio`` floors has no excursion left that
-    the camera can see: 0 where the SQI finds no periodic breathing in this measure
-    either (``periodic`` False: a medic watching would count no breath), else the largest
+    the camera can see: 0 where this measure shows no periodic breathing either (the SQI
+    rejects it, ``periodic`` False, or the baseline's blocks hold no more than
+    ``floor_ratio`` floors of in-band power; a medic watching would count no breath),
+    else the largest
     excursion the noise could hide, √((floor_ratio − 1) · floor / baseline), which is an
     apnea's 90 % drop only from a baseline 100 floors above the noise.
     """
@@ -486,10 +501,12 @@ def _drop(
     env = amp.envelope[:, ref]
     ratio_t = np.sqrt(np.median(np.maximum(env - amp.floor[ref], 0.0) / base, axis=1))
     within = np.median(env / np.maximum(amp.floor[ref], 1e-30), axis=1) <= floor_ratio
+    floor = np.maximum(amp.floor[ref], 1e-30)
     hidden = float(np.median(np.sqrt((floor_ratio - 1.0) * amp.floor[ref] / base)))
+    # breathing the SQI still finds, on the baseline's blocks, above the noise's own level
+    periodic = periodic and float(np.median(amp.power[ref] / floor)) > floor_ratio
     ratio_t[within] = hidden if periodic else 0.0
-    strength = float(np.median(base / np.maximum(amp.floor[ref], 1e-30)))
-    return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base))), strength
+    return ratio_t, float(np.sqrt(np.median(amp.excess[ref] / base)))
 
 
 def _at_floor(amp: Amplitude, cfg: BreathingConfig) -> bool:
