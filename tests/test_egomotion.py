@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rrmon.egomotion import EgoTracker, decompose, phase_shift, scene_mask, similarity_matrix
+from rrmon.egomotion import EgoTracker, decompose, scene_mask, similarity_matrix, trackable
 from rrmon.frames import ArrayFrame
 
 W, H = 640, 360
@@ -73,13 +73,27 @@ def test_pose_accumulates_across_key_frames():
     assert abs(dx - 39.0) < 0.3 and abs(dy - 11.7) < 0.3 and abs(rot) < 0.05 and abs(s - 1) < 0.002
 
 
-def test_phase_correlation_fallback():
-    img = texture()
-    small = cv2.resize(img, (320, 180), interpolation=cv2.INTER_AREA)
-    cur = cv2.resize(warped(img, 4.0, -2.0, 0.0, 1.0), (320, 180), interpolation=cv2.INTER_AREA)
-    mask = scene_mask(small.shape, [], 0.5, 0.25)
-    m = phase_shift(small, cur, mask, CENTRE, 0.5)
-    assert m.method == "phase" and abs(m.dx - 4.0) < 0.2 and abs(m.dy + 2.0) < 0.2
+def test_noise_is_no_scene_to_measure_on():
+    # a bare room under heavy sensor noise, the camera still: the noise's own "corners"
+    # are not kept, so nothing is measured and the pose never wanders
+    rng = np.random.default_rng(3)
+    room = np.clip(60 + 10 * np.linspace(0, 1, W)[None, :] + np.zeros((H, 1)), 0, 255)
+    tracker = EgoTracker()
+    for i in range(20):
+        noisy = np.clip(room + rng.normal(0, 8.0, (H, W)), 0, 255).astype(np.uint8)
+        tracker.step(ArrayFrame(i / 10, noisy), [])
+        assert not tracker.measurable
+    assert np.allclose(tracker.pose, np.eye(3))
+
+
+def test_corners_above_the_noise_are_trackable():
+    rng = np.random.default_rng(4)
+    board = ((np.indices((180, 320)) // 20).sum(0) % 2 * 120 + 60).astype(np.float64)
+    pts = np.array([[20.0, 20.0], [40.0, 60.0], [30.0, 20.0]], np.float32)  # 2 corners, an edge
+    noisy = np.clip(board + rng.normal(0, 4.0, board.shape), 0, 255).astype(np.uint8)
+    assert trackable(noisy, pts, (11, 11)).tolist() == [True, True, False]
+    flat = np.clip(100 + rng.normal(0, 4.0, board.shape), 0, 255).astype(np.uint8)
+    assert not trackable(flat, pts, (11, 11)).any()
 
 
 def test_featureless_frame_gives_no_estimate():

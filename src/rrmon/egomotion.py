@@ -6,18 +6,29 @@ then moves with the picture. This stage measures that motion per frame:
 
 1. a gray copy of the frame no wider than ``width_px`` (``small_gray``);
 2. corners (``cv2.goodFeaturesToTrack``) on a *key frame*, outside the people's boxes
-   grown by a margin (``scene_mask``), tracked into the current frame with pyramidal
+   grown by a margin (``scene_mask``), kept only where their structure stands above the
+   camera's noise (``trackable``), tracked into the current frame with pyramidal
    Lucas–Kanade (``cv2.calcOpticalFlowPyrLK``) and checked forward–backward;
 3. a robust similarity fit key → current (``cv2.estimateAffinePartial2D``, RANSAC, then
    a least-squares refinement on the inliers): shift, rotation and scale, with the
    number of inliers and their median residual (``fit_similarity``);
-4. where too few corners survive (a bare wall, a dark frame), the translation alone from
-   phase correlation of the masked frames (``cv2.phaseCorrelate``).
+4. where the scene holds too few corners above the noise (a bare wall, a dark noisy
+   room), nothing: the motion is not measurable there (``EgoTracker.measurable``), and
+   a window of such frames is judged as from a still camera, as without ego-motion.
+
+Step 4 is a choice against a fallback that was tried: phase correlation of the
+masked frames. On a still, noisy NIR view it was 6–20 px wrong on a third of the
+frames: the people's boxes, filled with the frame's mean, leave edges along which the
+correlation's peak is a ridge whose position the noise decides, and a compressed noisy
+video carries its noise along the encoder's motion vectors, so frames "match" at the
+vectors' shift; the noise's own corners did the same to the corner fit before
+``trackable`` (benchmarks/results/motion.md).
 
 Tracking against a key frame rather than the previous frame keeps the estimate from
 drifting as a random walk (a chain of 150 frame-to-frame estimates of 0.02 px error
 wanders by 0.25 px, as much as a breath); the key frame is renewed when the view has
-moved too far from it (``EgoTracker``). Motions are similarities about the frame centre
+moved too far from it, when too few of its corners still track, or when a frame gives
+no estimate (``EgoTracker``). Motions are similarities about the frame centre
 in full-frame pixels: ``p' = c + s·R(θ)·(p − c) + (dx, dy)``; ``EgoTracker.pose`` is the
 cumulative transform from the first frame to the current one (3×3, homogeneous).
 """
@@ -33,9 +44,7 @@ from scipy import signal
 
 from rrmon.frames import ArrayFrame, Box, Frame, YuvFrame
 
-MIN_FEATURES = 12  # fewer tracked corners than this: the phase-correlation fallback
-MIN_RESPONSE = 0.05  # a phase-correlation peak weaker than this is no estimate
-MIN_CONTRAST = 2.0  # gray levels (std) below which a frame holds nothing to correlate
+MIN_FEATURES = 12  # fewer trackable or tracked corners than this: no estimate
 FB_MAX_PX = 0.5  # forward–backward disagreement (small-image px) beyond which a track is dropped
 RANSAC_PX = 1.0  # small-image px: a corner farther than this from the fit is an outlier
 REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this shift...
@@ -44,7 +53,10 @@ REKEY_DEG = 4.0  # ... or this rotation, ...
 REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
 MIN_SCENE = 0.25  # share of the frame outside the people below which nothing is measured
 LK_WINDOW, LK_LEVELS = (11, 11), 2  # Lucas–Kanade window (small px) and pyramid levels
-FEATURES, PHASE, REFERENCE, NONE = "features", "phase", "reference", "none"
+FEATURES, REFERENCE, NONE = "features", "reference", "none"
+# Immerkær's (1996) noise-estimation kernel: the difference of two Laplacians, blind to
+# a locally linear picture, so that its response is the noise alone
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,7 +65,7 @@ class Similarity:
 
     ``p' = c + scale·R(rotation)·(p − c) + (dx, dy)`` with ``c`` the frame centre;
     ``inliers`` the corners that agree with it, ``residual_px`` their median distance
-    from it (full-frame px), ``method`` how it was measured (``features``, ``phase``,
+    from it (full-frame px), ``method`` how it was measured (``features``,
     ``reference`` for the first frame, which is the identity by definition, or
     ``none``: no estimate, the identity).
     """
@@ -140,6 +152,53 @@ def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
     return cv2.resize(gray, size, interpolation=cv2.INTER_AREA), f
 
 
+def noise_sigma(gray: np.ndarray) -> float:
+    """Standard deviation of the noise of ``gray`` (gray levels), from one image.
+
+    Immerkær, "Fast noise variance estimation", CVIU 64(2):300–302, 1996:
+    ``σ = √(π/2) / (6 (W−2)(H−2)) · Σ |I ∗ N|`` with ``N`` the difference of two
+    Laplacians. Edges and texture add to it, so it errs high (keeps fewer corners).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> noisy = np.clip(100 + rng.normal(0, 4.0, (240, 320)), 0, 255)
+    >>> round(noise_sigma(noisy), 1)
+    4.0
+    """
+    r = cv2.filter2D(gray.astype(np.float32), -1, _NOISE_KERNEL)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2) * np.abs(r).mean() / 6.0)
+
+
+def trackable(gray: np.ndarray, pts: np.ndarray, window: tuple[int, int]) -> np.ndarray:
+    """(n,) bool: the corners ``pts`` (n×2, px) whose structure stands above the noise.
+
+    Lucas–Kanade solves for a window's shift with the structure tensor
+    ``G = Σ ∇I ∇Iᵀ`` over the window; its error is ``σ·√(2/λ_min(G))`` for noise ``σ``
+    in both frames (Shi & Tomasi 1994). The noise alone puts ``λ_noise = A·σ²/2`` into
+    ``G`` (central differences over a window of ``A`` pixels), so a corner is kept where
+    its smaller eigenvalue is at least twice that: the picture's own gradient energy at
+    least the noise's. On noisy, bare NIR scenes the strongest "corners" are the noise's
+    own maxima, which track to wherever the next frame's noise lies (errors of 1–2 px
+    against 0.05–0.1 px for corners that pass; benchmarks/results/motion.md).
+    """
+    if len(pts) == 0:
+        return np.zeros(0, bool)
+    f = gray.astype(np.float32)
+    ix = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)  # central differences
+    iy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+    xx, xy, yy = (
+        cv2.boxFilter(v, -1, window, normalize=False) for v in (ix * ix, ix * iy, iy * iy)
+    )
+    h, w = gray.shape
+    c = np.clip(np.rint(pts[:, 0]).astype(int), 0, w - 1)
+    r = np.clip(np.rint(pts[:, 1]).astype(int), 0, h - 1)
+    a, b, d = xx[r, c], xy[r, c], yy[r, c]
+    lam_min = (a + d) / 2 - np.sqrt(((a - d) / 2) ** 2 + b * b)
+    lam_noise = window[0] * window[1] * noise_sigma(gray) ** 2 / 2
+    return lam_min >= 2.0 * lam_noise
+
+
 def scene_mask(shape: tuple[int, int], boxes: list[Box], scale: float, margin: float) -> np.ndarray:
     """uint8 mask (255 = scene) of a small image of ``shape``: the people's full-frame
     ``boxes`` grown by ``margin`` of their size on every side, scaled by ``scale``, are 0."""
@@ -184,27 +243,6 @@ def fit_similarity(
     return Similarity(dx, dy, rot, s, int(keep.sum()), residual, FEATURES)
 
 
-def phase_shift(
-    key: np.ndarray, cur: np.ndarray, mask: np.ndarray, centre: tuple[float, float], scale: float
-) -> Similarity:
-    """The translation key → current by phase correlation of the masked, windowed frames.
-
-    A fallback where corners are too few (no rotation or scale); the people, set to the
-    frames' mean, barely weigh in. The identity where the correlation peak is weak.
-    """
-    win = cv2.createHanningWindow(key.shape[::-1], cv2.CV_32F)
-    keep = mask > 0
-    a, b = key.astype(np.float32), cur.astype(np.float32)
-    if not keep.any() or min(float(a[keep].std()), float(b[keep].std())) < MIN_CONTRAST:
-        return Similarity()
-    a = np.where(keep, a, a[keep].mean()).astype(np.float32)
-    b = np.where(keep, b, b[keep].mean()).astype(np.float32)
-    (sx, sy), response = cv2.phaseCorrelate(a, b, win)
-    if response < MIN_RESPONSE:
-        return Similarity()
-    return Similarity(sx / scale, sy / scale, 0.0, 1.0, 0, 0.0, PHASE)
-
-
 class EgoTracker:
     """The camera's motion frame by frame, against a key frame (see the module docstring).
 
@@ -218,9 +256,8 @@ class EgoTracker:
         self.margin = margin
         self.pose = np.eye(3)  # first frame → current frame
         self.last = Similarity()
-        self.measurable = False  # whether the last frame showed enough scene (MIN_SCENE)
+        self.measurable = False  # whether the last frame's motion could be measured (step)
         self._key: np.ndarray | None = None
-        self._key_mask: np.ndarray | None = None
         self._key_pts: np.ndarray | None = None
         self._key_pose = np.eye(3)  # first frame → key frame
         self._guess: np.ndarray | None = None  # the last tracked positions of the key's corners
@@ -230,25 +267,28 @@ class EgoTracker:
     def step(self, frame: Frame, people: list[Box]) -> Similarity:
         """Measure the motion from the previous frame to ``frame``; ``people`` are boxes to
         leave out (full-frame px). The first frame is the reference (the identity); a
-        frame that gives no estimate leaves ``pose`` as it was (``Similarity.ok`` False).
-        A frame of which less than ``MIN_SCENE`` lies outside the people is not
-        ``measurable``: the next one with enough scene starts a new reference."""
+        frame that gives no estimate leaves ``pose`` as it was (``Similarity.ok`` False)
+        and becomes the next key frame. A frame is not ``measurable`` where less than
+        ``MIN_SCENE`` of it lies outside the people, or where the key frame holds fewer
+        than ``MIN_FEATURES`` corners above the noise: the next one that is starts a new
+        reference."""
         gray, scale = small_gray(frame, self.width_px)
         mask = scene_mask(gray.shape, people, scale, self.margin)
-        self.measurable = float(np.mean(mask > 0)) >= MIN_SCENE
-        if not self.measurable:
+        if float(np.mean(mask > 0)) < MIN_SCENE:
             # the people fill the view: no scene to tell the camera's motion from theirs
-            self._key = None
-            self.last = Similarity()
+            self._key, self.measurable, self.last = None, False, Similarity()
             return self.last
         h, w = frame.shape
-        if self._key is None or self._key.shape != gray.shape:
+        if self._key is None or self._key.shape != gray.shape or not self._enough():
             self._centre, self._scale = ((w - 1) / 2.0, (h - 1) / 2.0), scale
             self._rekey(gray, mask, self.pose)
-            self.last = Similarity(method=REFERENCE)
+            self.measurable = self._enough()
+            self.last = Similarity(method=REFERENCE if self.measurable else NONE)
             return self.last
         rel = self._measure(gray, mask)  # key → current
         if not rel.ok:
+            self._rekey(gray, mask, self.pose)  # this frame's motion is lost; go on from it
+            self.measurable = self._enough()
             self.last = rel
             return rel
         pose = rel.matrix(self._centre) @ self._key_pose
@@ -256,52 +296,53 @@ class EgoTracker:
         dx, dy, rot, s = decompose(step, self._centre)
         self.last = Similarity(dx, dy, rot, s, rel.inliers, rel.residual_px, rel.method)
         self.pose = pose
-        tracked = rel.inliers / max(1, len(self._key_pts) if self._key_pts is not None else 1)
+        assert self._key_pts is not None
         if (
-            rel.method != FEATURES
-            or math.hypot(rel.dx, rel.dy) * scale > REKEY_SHIFT * gray.shape[1]
+            math.hypot(rel.dx, rel.dy) * scale > REKEY_SHIFT * gray.shape[1]
             or abs(rel.scale - 1.0) > REKEY_SCALE
             or abs(rel.rotation_deg) > REKEY_DEG
-            or tracked < REKEY_KEEP
+            or rel.inliers < REKEY_KEEP * len(self._key_pts)
         ):
             self._rekey(gray, mask, pose)
         return self.last
+
+    def _enough(self) -> bool:
+        """Whether the key frame holds enough corners above the noise to measure on."""
+        return self._key_pts is not None and len(self._key_pts) >= MIN_FEATURES
 
     def _rekey(self, gray: np.ndarray, mask: np.ndarray, pose: np.ndarray) -> None:
         pts = cv2.goodFeaturesToTrack(
             gray, self.max_features, qualityLevel=0.01, minDistance=max(3, gray.shape[1] // 40),
             mask=mask, blockSize=5,
         )  # fmt: skip
+        if pts is not None:
+            pts = pts.reshape(-1, 2).astype(np.float32)
+            pts = pts[trackable(gray, pts, LK_WINDOW)]
         self._key = gray
-        self._key_mask = mask
-        self._key_pts = None if pts is None else pts.reshape(-1, 2).astype(np.float32)
-        self._guess = None if self._key_pts is None else self._key_pts.copy()
+        self._key_pts = pts
+        self._guess = None if pts is None else pts.copy()
         self._key_pose = pose
 
     def _measure(self, gray: np.ndarray, mask: np.ndarray) -> Similarity:
-        """The similarity key → ``gray``: tracked corners, or phase correlation."""
-        assert self._key is not None and self._key_mask is not None
+        """The similarity key → ``gray`` from the key's corners tracked into ``gray``."""
+        assert self._key is not None and self._key_pts is not None and self._guess is not None
         pts = self._key_pts
-        if pts is not None and len(pts) >= MIN_FEATURES and self._guess is not None:
-            lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=(3, 20, 0.005))
-            flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-            nxt, st, _ = cv2.calcOpticalFlowPyrLK(
-                self._key, gray, pts, self._guess.copy(), flags=flags, **lk
-            )
-            back, st2, _ = cv2.calcOpticalFlowPyrLK(
-                gray, self._key, nxt, pts.copy(), flags=flags, **lk
-            )
-            good = (st.ravel() == 1) & (st2.ravel() == 1)
-            good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX
-            h, w = gray.shape
-            xi = np.clip(nxt[:, 0].astype(int), 0, w - 1)
-            yi = np.clip(nxt[:, 1].astype(int), 0, h - 1)
-            good &= mask[yi, xi] > 0  # a corner that moved onto a person is not scene
-            fit = fit_similarity(pts[good], nxt[good], self._centre, self._scale)
-            if fit.ok:
-                self._guess = np.where(good[:, None], nxt, self._guess)
-                return fit
-        return phase_shift(self._key, gray, mask & self._key_mask, self._centre, self._scale)
+        lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=(3, 20, 0.005))
+        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(
+            self._key, gray, pts, self._guess.copy(), flags=flags, **lk
+        )
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(gray, self._key, nxt, pts.copy(), flags=flags, **lk)
+        good = (st.ravel() == 1) & (st2.ravel() == 1)
+        good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX
+        h, w = gray.shape
+        xi = np.clip(nxt[:, 0].astype(int), 0, w - 1)
+        yi = np.clip(nxt[:, 1].astype(int), 0, h - 1)
+        good &= mask[yi, xi] > 0  # a corner that moved onto a person is not scene
+        fit = fit_similarity(pts[good], nxt[good], self._centre, self._scale)
+        if fit.ok:
+            self._guess = np.where(good[:, None], nxt, self._guess)
+        return fit
 
 
 @dataclass(frozen=True, slots=True)
