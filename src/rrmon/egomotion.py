@@ -44,7 +44,9 @@ from scipy import signal
 
 from rrmon.frames import ArrayFrame, Box, Frame, YuvFrame
 
-MIN_FEATURES = 12  # fewer trackable or tracked corners than this: no estimate
+# fewer trackable or tracked corners than this: no estimate (three times the similarity's
+# minimal sample of two, so that RANSAC can out-vote a wrong sample)
+MIN_FEATURES = 6
 FB_MAX_PX = 0.5  # forward–backward disagreement (small-image px) beyond which a track is dropped
 RANSAC_PX = 1.0  # small-image px: a corner farther than this from the fit is an outlier
 REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this shift...
@@ -82,6 +84,15 @@ class Similarity:
     def ok(self) -> bool:
         """Whether the motion was measured (not the identity standing in for a failure)."""
         return self.method != NONE
+
+    @property
+    def precision_px(self) -> float:
+        """Rms error of the fit's shift (full-frame px) from its own residuals: a median
+        distance ``r`` from the fit is ``r / √(2 ln 2)`` per axis for Gaussian errors, and
+        the shift averages the ``inliers`` corners; 0 without corners."""
+        if self.inliers <= 0:
+            return 0.0
+        return self.residual_px / math.sqrt(2.0 * math.log(2.0)) * math.sqrt(2.0 / self.inliers)
 
     def matrix(self, centre: tuple[float, float]) -> np.ndarray:
         """The 3×3 homogeneous matrix of this transform for a frame centred on ``centre``."""
@@ -130,7 +141,8 @@ def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
     """A uint8 gray copy of ``frame`` no wider than ``width_px``, and its scale (small/full).
 
     A decoder's frame gives its luma plane as it is (no colour conversion); the copy is
-    an area average, so its pixels are less noisy than the frame's.
+    made by halvings (2×2 means) and one last linear step, so its pixels are less noisy
+    than the frame's.
     """
     if isinstance(frame, YuvFrame):
         gray = frame.y
@@ -145,11 +157,16 @@ def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
     size = (width_px, max(1, int(round(h * f))))
     while gray.shape[1] // 2 >= width_px:
         # halving by linear interpolation is a 2×2 mean, several times faster than an
-        # area resize of the whole frame; the area resize then takes what remains
+        # area resize of the whole frame
         gray = cv2.resize(
             gray, (gray.shape[1] // 2, gray.shape[0] // 2), interpolation=cv2.INTER_LINEAR
         )
-    return cv2.resize(gray, size, interpolation=cv2.INTER_AREA), f
+    if gray.shape[1] == size[0]:
+        return np.ascontiguousarray(gray), f
+    # what remains is less than a halving (1080p: 480 → 320): linear, as the halvings have
+    # averaged already; an area resize by a non-integer factor costs three times as much
+    # as all the halvings before it
+    return cv2.resize(gray, size, interpolation=cv2.INTER_LINEAR), f
 
 
 def noise_sigma(gray: np.ndarray) -> float:
@@ -357,7 +374,8 @@ class EgoMotionSummary:
     move its edge); ``width_px`` the frame's width; ``remainder`` (n, 2) the part of
     the displacement that the block sampling did not follow (its whole-pixel shift,
     ``rrmon.extract.sample_frame``), which is what the chest signals still carry;
-    ``followed`` (n,) whether the blocks' shift changed at that sample.
+    ``followed`` (n,) whether the blocks' shift changed at that sample; ``precision_px``
+    (n,) the rms error of each frame's estimate (``Similarity.precision_px``), or None.
     """
 
     t: np.ndarray
@@ -370,15 +388,26 @@ class EgoMotionSummary:
     width_px: int
     remainder: np.ndarray
     followed: np.ndarray
+    precision_px: np.ndarray | None = None
 
     def within(self, start: float, end: float) -> EgoMotionSummary:
         """The samples inside ``[start, end]``."""
         k = (self.t >= start - 1e-9) & (self.t <= end + 1e-9)
+        prec = None if self.precision_px is None else self.precision_px[k]
         return EgoMotionSummary(
             self.t[k], self.shift[k], self.rotation_deg[k], self.scale[k], self.ok[k],
             self.residual_px[k], self.radius_px, self.width_px, self.remainder[k],
-            self.followed[k],
+            self.followed[k], prec,
         )  # fmt: skip
+
+    @property
+    def noise_px(self) -> float:
+        """The estimate's own rms error (px): the median ``precision_px`` of the frames
+        measured with corners (0 where unknown)."""
+        if self.precision_px is None:
+            return 0.0
+        p = self.precision_px[self.ok & (self.precision_px > 0)]
+        return float(np.median(p)) if p.size else 0.0
 
     @property
     def excursion(self) -> np.ndarray:
@@ -434,14 +463,15 @@ class EgoMotionSummary:
 def summarise(
     t: np.ndarray, poses: np.ndarray, ok: np.ndarray, residual_px: np.ndarray,
     chest: Box, width_px: int, centre: tuple[float, float], remainder: np.ndarray | None = None,
-    followed: np.ndarray | None = None,
+    followed: np.ndarray | None = None, precision_px: np.ndarray | None = None,
 ) -> EgoMotionSummary:  # fmt: skip
     """The camera's motion at the chest ``chest`` from cumulative poses (n, 3, 3).
 
     Each frame's pose relative to the first, ``poses[k] · poses[0]⁻¹``, moves the chest's
     centre by ``shift``; its rotation and zoom are read about the frame ``centre``.
     ``remainder`` (n, 2) is what the block sampling did not follow (default: all of it)
-    and ``followed`` (n,) whether the blocks' shift changed (default: never).
+    and ``followed`` (n,) whether the blocks' shift changed (default: never);
+    ``precision_px`` (n,) each estimate's rms error (``Similarity.precision_px``).
     """
     x0, y0, x1, y1 = chest
     c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
@@ -457,4 +487,5 @@ def summarise(
     return EgoMotionSummary(
         np.asarray(t, float), shift, parts[:, 2], parts[:, 3], np.asarray(ok, bool),
         np.asarray(residual_px, float), radius, width_px, rem, follow,
+        None if precision_px is None else np.asarray(precision_px, float),
     )  # fmt: skip

@@ -94,8 +94,9 @@ class Series:
 
     With the camera's motion measured, each sample also keeps the camera's pose
     (``rrmon.egomotion.EgoTracker.pose``), whether it was measured, the fit's residual,
-    the displacement at the chest that the signals still carry and whether the blocks'
-    shift changed at that sample (a step in block means that only the fit removes).
+    the displacement at the chest that the signals still carry, whether the blocks'
+    shift changed at that sample (a step in block means that only the fit removes) and
+    the estimate's precision.
     """
 
     min_dt: float = 0.0  # samples closer than this to the previous one are left out
@@ -103,7 +104,9 @@ class Series:
     x: list[np.ndarray] = field(default_factory=list)
     history: WindowHistory = field(default_factory=WindowHistory)
     analysed: int = 0  # windows analysed so far (the first keeps its whole trace)
-    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool] | None] = field(default_factory=list)
+    ego: list[tuple[np.ndarray, bool, float, np.ndarray, bool, float] | None] = field(
+        default_factory=list
+    )
 
     def add(self, t: float, row: np.ndarray, ego=None) -> bool:
         """Keep the sample unless it follows the previous one within ``min_dt``."""
@@ -242,11 +245,12 @@ class Engine:
                         self.on_sample(t, row)
         return self._due_windows(t)
 
-    def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float] | None:
+    def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float, float] | None:
         """Measure the camera's motion up to ``frame`` outside everyone's boxes: whether it
-        was measured and the fit's residual; None without ego-motion or without enough
-        scene to measure it on (``rrmon.egomotion.MIN_SCENE``: a window holding such a
-        frame is judged as from a still camera, as without ego-motion)."""
+        was measured, the fit's residual and its precision; None without ego-motion or
+        where it is not measurable (``rrmon.egomotion.EgoTracker.step``: too little scene,
+        too few corners above the noise): a window holding such a frame is judged as
+        from a still camera, as without ego-motion."""
         if self.ego is None:
             return None
         boxes = []
@@ -258,13 +262,14 @@ class Engine:
                 boxes.append(subject.roi)
         with self.timer.stage("egomotion"):
             m = self.ego.step(frame, boxes)
-        return (m.ok, m.residual_px) if self.ego.measurable else None
+        return (m.ok, m.residual_px, m.precision_px) if self.ego.measurable else None
 
     def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
         """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
         ROI was set (the chest's, one for all its blocks; the background's, the chest's
         plus what the rotation and zoom add at each block), and the sample's ego
-        record: pose, measured, residual, remainder and whether a shift changed.
+        record: pose, measured, residual, remainder, whether a shift changed and the
+        estimate's precision.
 
         The remainder is the chest's displacement by the camera that its signals still
         carry: what the shift did not follow for block means, all of it for block
@@ -315,7 +320,7 @@ class Engine:
             np.array_equal(p, q) for p, q in zip(a.shifts, shifts, strict=True)
         )
         a.shifts = shifts
-        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped)
+        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped, moved[2])
 
     def _reframe(self, subject: Subject, rel: np.ndarray, t: float) -> None:
         """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` moved it."""
@@ -436,7 +441,7 @@ class Engine:
         signals = subject.signals(np.asarray(series.x))
         if self.ego is not None and subject.roi is not None and None not in series.ego:
             assert self.shape is not None
-            poses, ok, res, rem, followed = zip(*series.ego, strict=True)
+            poses, ok, res, rem, followed, prec = zip(*series.ego, strict=True)
             h, wd = self.shape
             centre = ((wd - 1) / 2.0, (h - 1) / 2.0)
             rem = np.asarray(rem)  # (n, 2 measures, 2): what each measure's signals carry
@@ -445,6 +450,7 @@ class Engine:
                     motion = summarise(
                         t, np.asarray(poses), np.asarray(ok), np.asarray(res), subject.roi, wd,
                         centre, remainder=rem[:, i], followed=np.asarray(followed),
+                        precision_px=np.asarray(prec),
                     )  # fmt: skip
                     signals[name] = replace(signals[name], ego=motion)
         w, series.history = analyse_window(

@@ -521,11 +521,19 @@ class MotionCheck:
 def motion_check(
     motion: EgoMotionSummary, start: float, end: float, cfg: EgoMotionConfig
 ) -> MotionCheck:
-    """Summarise the camera's motion inside ``[start, end]``; moving or not."""
+    """Summarise the camera's motion inside ``[start, end]``; moving or not.
+
+    Moving: the camera displaced the chest by more than ``ego.moving_fraction`` of the
+    frame width (rms), and by more than three times the estimate's own rms error
+    (``EgoMotionSummary.noise_px``: a still camera's estimate wanders by that much), or
+    the blocks' whole-pixel shift changed.
+    """
     w = motion.within(start, end)
     rms = w.rms_px
+    # a still camera's estimate wanders by its own error: moving needs three times that
+    floor = max(cfg.moving_fraction * motion.width_px, 3.0 * w.noise_px)
     return MotionCheck(
-        moving=rms > cfg.moving_fraction * motion.width_px or bool(motion.followed.any()),
+        moving=rms > floor or bool(motion.followed.any()),
         rms_px=rms,
         rotation_deg=w.rotation_range_deg,
         scale_pct=w.scale_change_pct,
