@@ -179,6 +179,46 @@ SLOWEST_BPM = 3.0  # below this a window's 25 s hold too few cycles to show a pe
 HARMONIC_MAX = 4.0
 
 
+def raw_spectrum(raw: np.ndarray, fs: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies (Hz) and mean power of the blocks' signals ``raw`` (n, k) before the
+    band-pass: linear trend removed, z-normalised, Hann window, zero-padded to ``nfft``."""
+    n = raw.shape[0]
+    nfft = max(nfft, n)
+    z = znorm(signal.detrend(raw, axis=0))
+    power = (np.abs(np.fft.rfft(z * np.hanning(n)[:, None], n=nfft, axis=0)) ** 2).mean(axis=1)
+    return np.fft.rfftfreq(nfft, d=1.0 / fs), power
+
+
+def slower_dominant(raw: np.ndarray, fs: float, rr_bpm: float, nfft: int) -> bool:
+    """Whether something slower than the window's rate moves the chest more than the rate.
+
+    ``raw`` (n, k) are the retained blocks' signals before the band-pass, the window with
+    its history. A band-pass over a spectrum that falls with frequency makes a peak at
+    its lower edge: the postural sway of a person who holds their breath (broadband,
+    mostly below 0.5 Hz: Prieto et al., IEEE Trans. BME 43(9), 1996), slow light drift
+    and breathing below the band all come out of the 8–35 BPM filter as a "rate" near
+    8–11 BPM. Breathing is the chest's strongest slow rhythm, so a rate is kept only
+    where no frequency from ``SLOWEST_BPM`` up to one resolution (``fs / n``) below it
+    holds as much power in the unfiltered spectrum as the rate itself (``raw_spectrum``).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> t = np.arange(0, 25, 0.1)
+    >>> sway = np.cumsum(np.cumsum(rng.standard_normal((t.size, 4)), 0), 0)  # red
+    >>> slower_dominant(sway, 10.0, 9.5, 2048)
+    True
+    >>> breath = np.sin(2 * np.pi * 0.25 * t)[:, None] + 0.05 * sway / sway.std()
+    >>> slower_dominant(breath, 10.0, 15.0, 2048)
+    False
+    """
+    n = raw.shape[0]
+    f, power = raw_spectrum(raw, fs, nfft)
+    below = (f >= SLOWEST_BPM / 60.0) & (f <= rr_bpm / 60.0 - fs / n)
+    at_rate = float(np.interp(rr_bpm / 60.0, f, power))
+    return bool(below.any()) and float(power[below].max()) >= at_rate
+
+
 def below_band(
     raw: np.ndarray, fs: float, rr_bpm: float, band_bpm: tuple[float, float], nfft: int
 ) -> bool:
@@ -205,10 +245,7 @@ def below_band(
     False
     """
     n = raw.shape[0]
-    nfft = max(nfft, n)
-    z = znorm(signal.detrend(raw, axis=0))
-    power = (np.abs(np.fft.rfft(z * np.hanning(n)[:, None], n=nfft, axis=0)) ** 2).mean(axis=1)
-    f = np.fft.rfftfreq(nfft, d=1.0 / fs)
+    f, power = raw_spectrum(raw, fs, nfft)
     half_bin = 0.5 * fs / n
     # a peak, not a wiggle on the slope of slow drift: it stands out by half its height
     peaks, _ = signal.find_peaks(power, prominence=0.0)

@@ -33,6 +33,7 @@ class Reason(StrEnum):
     BREATHING_ABSENT = "breathing_absent"  # at the noise floor, never seen breathing
     NOISE_FLOOR = "noise_floor"  # in-band power below what noise alone puts there
     BELOW_BAND = "below_band"  # breathing slower than the band: its harmonic is no rate
+    SLOWER_MOTION = "slower_motion"  # a slower motion (sway, drift) outweighs the rate
     CAMERA_MOTION = "camera_motion"  # the camera moved the chest more than compensation removes
     # why a verdict is "unknown" while the window keeps its rate (windows[].breathing_note)
     BELOW_DETECTION_LIMIT = "below_detection_limit"  # the weakest breathing would not show

@@ -47,7 +47,7 @@ from rrmon.filtering import (
     top_k_by_periodicity,
 )
 from rrmon.jsonfmt import rounded
-from rrmon.rate import below_band, cross_window_check, window_rate
+from rrmon.rate import below_band, cross_window_check, slower_dominant, window_rate
 from rrmon.reasons import Reason
 from rrmon.sqi import SqiResult, assess_window
 
@@ -426,6 +426,9 @@ def analyse_window(
             raw[name][:, top], fps, v.rr_bpm, method.band_bpm, method.nfft
         ):
             v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
+        if v.accepted and slower_dominant(raw[name][:, top], fps, v.rr_bpm, method.nfft):
+            # the filter's lower edge over sway or drift, not a breathing rhythm
+            v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.SLOWER_MOTION)
         verdicts[name] = v
     if any(v.reason == Reason.BELOW_BAND for v in verdicts.values()):
         # breathing slower than the band is the subject's, whichever measure showed it
