@@ -48,12 +48,16 @@ class Endpoint:
     the connection unanswered, ``delay`` stores the report but answers after the client
     gave up, ``refuse`` answers 503 with Retry-After, ``hold`` stores it and answers
     only when ``release`` is set. ``stored`` keeps each idempotency key once, as a
-    server that honours the key would; ``received`` every try.
+    server that honours the key would; ``received`` every try, ``arrivals`` the time
+    (``now``) of each.
     """
 
-    def __init__(self, script: list[str] | None = None, port: int = 0) -> None:
+    def __init__(
+        self, script: list[str] | None = None, port: int = 0, now: Callable[[], float] = time.time
+    ) -> None:
         self.script = list(script or [])
         self.received: list[str] = []
+        self.arrivals: list[float] = []
         self.stored: dict[str, dict] = {}
         self.release = threading.Event()
         self.holding = threading.Event()
@@ -73,6 +77,7 @@ class Endpoint:
                 key = self.headers["Idempotency-Key"]
                 with outer.lock:
                     outer.received.append(key)
+                    outer.arrivals.append(now())
                     act = outer.script.pop(0) if outer.script else "ok"
                 if act == "drop":
                     self.close_connection = True
@@ -226,6 +231,96 @@ def test_killed_mid_send_and_restarted_while_the_endpoint_was_down_loses_nothing
     assert held in back.received
     assert not set(back.received) & (set(ep.received) - {held})
     assert len(back.received) == len(set(back.received))
+
+
+class FakeClock:
+    """Time that moves only when the test says (``run_until``), for the sender's waits.
+
+    ``wait`` blocks until the fake time reaches its deadline or the event is set;
+    ``run_until`` jumps from one sleeper's deadline to the next, each time waiting (real
+    time, bounded) until the woken sender has done its work and sleeps again. ``waits``
+    keeps every wait's event and length.
+    """
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.waits: list[tuple[threading.Event, float]] = []
+        self._cv = threading.Condition()
+        self._deadlines: dict[int, float] = {}
+
+    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+        with self._cv:
+            me = threading.get_ident()
+            self.waits.append((event, timeout_s))
+            self._deadlines[me] = deadline = self.now + timeout_s
+            self._cv.notify_all()
+            try:
+                while self.now < deadline and not event.is_set():
+                    self._cv.wait(0.01)
+            finally:
+                del self._deadlines[me]
+            return event.is_set()
+
+    def run_until(self, t: float, timeout_s: float = 60.0) -> None:
+        end = time.monotonic() + timeout_s
+        with self._cv:
+            while True:
+                while not self._deadlines or min(self._deadlines.values()) <= self.now:
+                    if time.monotonic() > end:
+                        raise AssertionError(f"the sender never slept again at {self.now:g} s")
+                    self._cv.wait(0.01)
+                wake = min(self._deadlines.values())
+                if wake > t:
+                    self.now = t
+                    return
+                self.now = wake
+                self._cv.notify_all()
+
+
+def test_a_five_minute_outage_with_a_restart_on_a_fake_clock_loses_nothing(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    """The issue's target on fake time: the endpoint down for 300 s, rrmon restarted in
+    the middle of it, the real back-off (0.5 s doubling to 30 s), a real local server."""
+    from rrmon.sinks.casualty import BACKOFF_S
+
+    clock = FakeClock()
+    folder = tmp_path / "outbox"
+    ep = Endpoint(now=lambda: clock.now)
+    endpoints.append(ep)
+    first = HttpDelivery(ep.url, TOKEN, Outbox(folder), flush_s=0.0, clock=clock)
+    for rr in (10, 11):
+        first.send(_report(5, rr))
+    clock.run_until(5.0)
+    assert first.sent == 2
+    ep.stop()  # down from t = 5 s to t = 305 s
+    for rr in (12, 13, 14):
+        first.send(_report(5, rr))
+    clock.run_until(155.0)
+    first.close()  # rrmon stops half-way through the outage …
+    assert len(Outbox(folder).pending()) == 3 and first.sent == 2
+    second = HttpDelivery(ep.url, TOKEN, Outbox(folder), flush_s=0.0, clock=clock)  # … and restarts
+    clock.run_until(200.0)
+    for rr in (15, 16):
+        second.send(_report(5, rr))
+    clock.run_until(305.0)
+    back = Endpoint(port=ep.port, now=lambda: clock.now)
+    back.stored = dict(ep.stored)  # the same endpoint, its stored reports kept
+    endpoints.append(back)
+    clock.run_until(305.0 + BACKOFF_S[1] + 1.0)
+    second.close()
+
+    rates = [r["vitals"]["respiration_rate"] for r in back.stored.values()]
+    assert rates == list(range(10, 17))  # nothing lost, nothing stored twice, in order
+    assert second.outbox.pending() == [] and second.sent == 5
+    assert len(back.received) == 5 == len(set(back.received))  # each sent once
+    assert not set(back.received) & set(ep.received)
+    # delivery resumed within one back-off cap of the endpoint's return, all at once
+    assert 305.0 < min(back.arrivals) == max(back.arrivals) <= 305.0 + BACKOFF_S[1]
+    # the back-off (the waits on a sender's stop event) reached its cap and stayed under it
+    pauses = [t for e, t in clock.waits if e in (first._stop, second._stop)]
+    assert 0.8 * BACKOFF_S[1] <= max(pauses) <= BACKOFF_S[1]
+    assert len(pauses) < 2 * (300.0 / (0.8 * BACKOFF_S[1]) + 7)  # no hammering
 
 
 def test_reporter_sends_first_assessment_and_changes_only() -> None:

@@ -14,7 +14,9 @@ HTTP delivery goes through an on-disk ``Outbox``: a report is written there (ato
 before it is sent and leaves only once the endpoint acknowledged it (2xx), so a report
 survives an endpoint that is down, slow or refusing, and a restart of rrmon: the next
 session replays what is left, oldest first. A sender thread retries with exponential
-back-off (``Retry-After`` honoured, capped). Each report carries an ``Idempotency-Key``
+back-off (``Retry-After`` honoured, capped: once the endpoint is back, the next try comes
+within one cap, however long it was down); its waits go through a ``Clock``, so a test
+can let minutes of outage pass on a fake one. Each report carries an ``Idempotency-Key``
 header, the same on every try: an acknowledged report is recorded in the outbox's ledger
 before its file goes and is never sent again; the one case where the same report can
 arrive twice is a report the endpoint took but whose answer never came back (rrmon
@@ -55,6 +57,20 @@ FLUSH_S = 10.0  # at the end of a session, how long to wait for the outbox to em
 REJECTED = frozenset({400, 413, 415, 422})  # the endpoint will never take this report
 DUPLICATE = 409  # it has this key already: acknowledged
 MOVED_M = 1.0  # a casualty placed this much farther away is a changed location
+
+
+class Clock(Protocol):
+    """What the sender waits with: ``wait`` returns when ``event`` is set (True) or
+    ``timeout_s`` has passed (False), like ``threading.Event.wait``."""
+
+    def wait(self, event: threading.Event, timeout_s: float) -> bool: ...
+
+
+class WallClock:
+    """Real time: ``event.wait(timeout_s)``."""
+
+    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+        return event.wait(timeout_s)
 
 
 class Delivery(Protocol):
@@ -243,12 +259,14 @@ class HttpDelivery:
         timeout_s: float = TIMEOUT_S,
         backoff_s: tuple[float, float] = BACKOFF_S,
         flush_s: float = FLUSH_S,
+        clock: Clock | None = None,
     ) -> None:
         if not url.startswith(("http://", "https://")):
             raise UsageError(f"--report-url {url!r}: expected an http:// or https:// URL")
         self.url, self.outbox = url, outbox
         self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
         self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s
+        self.clock = clock if clock is not None else WallClock()
         self.sent = 0
         self.rejected: list[str] = []
         self.last_error: str | None = None
@@ -270,7 +288,7 @@ class HttpDelivery:
                 self._wake.clear()
                 pending = self.outbox.pending()
                 if not pending:
-                    self._wake.wait(1.0)
+                    self.clock.wait(self._wake, 1.0)
                     continue
                 path = pending[0]
                 outcome, retry_after = self._post(client, path)
@@ -282,7 +300,8 @@ class HttpDelivery:
                     self.rejected.append(str(self.outbox.reject(path)))
                 else:
                     wait = retry_after if retry_after is not None else delay
-                    self._stop.wait(min(wait, self.backoff_s[1]) * random.uniform(0.8, 1.0))
+                    pause = min(wait, self.backoff_s[1]) * random.uniform(0.8, 1.0)
+                    self.clock.wait(self._stop, pause)
                     delay = min(2 * delay, self.backoff_s[1])
 
     def _post(self, client: Any, path: Path) -> tuple[str, float | None]:
@@ -311,7 +330,8 @@ class HttpDelivery:
         return "retry", retry_after
 
     def close(self) -> None:
-        """Give the outbox up to ``flush_s`` to empty, then stop; the rest waits on disk."""
+        """Give the outbox up to ``flush_s`` (wall time) to empty, then stop; the rest
+        waits on disk."""
         deadline = time.monotonic() + self.flush_s
         self._wake.set()
         while self.outbox.pending() and time.monotonic() < deadline and self._thread.is_alive():
