@@ -1,10 +1,11 @@
 """A stand-in for the robot's ROS 2 graph, for the DDS tests: a camera and a listener.
 
-``python tests/dds_peer.py publish BAG TOPIC`` publishes the image messages of a recorded
-bag on the DDS topic ``rt<TOPIC>`` at their recorded rate (header stamps), once a
-subscriber has matched. The bag's raw CDR bytes (what rmw wrote) are decoded with rrmon's
-DDS types and re-encoded by cyclonedds, so this also checks that those types read ROS 2's
-encoding. ``python tests/dds_peer.py listen OUT.jsonl`` subscribes to ``/rrmon/rr_bpm``
+``python tests/dds_peer.py publish BAG TOPIC [TOPIC …]`` publishes the messages of a
+recorded bag's topics (images, NavSatFix, CameraInfo) on the DDS topics ``rt<TOPIC>``,
+in the order and at the rate of their header stamps, once each has a subscriber. The
+bag's raw CDR bytes (what rmw wrote) are decoded with rrmon's DDS types and re-encoded
+by cyclonedds, so this also checks that those types read ROS 2's encoding.
+``python tests/dds_peer.py listen OUT.jsonl`` subscribes to ``/rrmon/rr_bpm``
 and ``/rrmon/events`` and writes one JSON line per message until interrupted.
 
 ``loopback_env`` writes a Cyclone DDS configuration bound to 127.0.0.1 with multicast
@@ -55,7 +56,7 @@ def _wait_matched(writer: object, timeout_s: float) -> None:
         time.sleep(0.05)
 
 
-def publish(bag: Path, topic: str, reliable: bool, speed: float, wait_s: float) -> None:
+def publish(bag: Path, topics: list[str], reliable: bool, speed: float, wait_s: float) -> None:
     from contextlib import closing
 
     from cyclonedds.pub import DataWriter
@@ -68,24 +69,33 @@ def publish(bag: Path, topic: str, reliable: bool, speed: float, wait_s: float) 
 
     with closing(AnyReader([bag])) as reader:
         reader.open()
-        conns = [c for c in reader.connections if c.topic == topic]
-        cls = MESSAGE_TYPES[conns[0].msgtype]
-        messages = [cls.deserialize(bytes(raw)) for _c, _t, raw in reader.messages(conns)]
+        conns = [c for c in reader.connections if c.topic in topics]
+        messages = [
+            (c.topic, MESSAGE_TYPES[c.msgtype].deserialize(bytes(raw)))
+            for c, _t, raw in reader.messages(conns)
+        ]
+    messages.sort(key=lambda m: stamp_s(m[1]))
     dp = participant(domain_id())
-    writer = DataWriter(
-        dp, Topic(dp, dds_topic(topic), cls), qos=writer_qos(reliable, depth=len(messages))
-    )
-    _wait_matched(writer, wait_s)
-    time.sleep(0.5)  # let the reader's side of the match settle too
-    t0_data, t0_wall = stamp_s(messages[0]), time.monotonic()
-    for msg in messages:
+    writers = {}
+    for topic in topics:
+        (cls,) = {type(m) for t, m in messages if t == topic}
+        depth = sum(t == topic for t, _m in messages)
+        writers[topic] = DataWriter(
+            dp, Topic(dp, dds_topic(topic), cls), qos=writer_qos(reliable, depth=depth)
+        )
+    for writer in writers.values():
+        _wait_matched(writer, wait_s)
+    time.sleep(0.5)  # let the readers' side of the match settle too
+    t0_data, t0_wall = stamp_s(messages[0][1]), time.monotonic()
+    for topic, msg in messages:
         delay = (stamp_s(msg) - t0_data) / speed - (time.monotonic() - t0_wall)
         if delay > 0:
             time.sleep(delay)
-        writer.write(msg)
+        writers[topic].write(msg)
     from cyclonedds.util import duration
 
-    writer.wait_for_acks(duration(seconds=5))
+    for writer in writers.values():
+        writer.wait_for_acks(duration(seconds=5))
     print(json.dumps({"published": len(messages)}), flush=True)
 
 
@@ -130,7 +140,7 @@ def main() -> None:
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("publish")
     p.add_argument("bag", type=Path)
-    p.add_argument("topic")
+    p.add_argument("topics", nargs="+")
     p.add_argument("--reliable", action="store_true")
     p.add_argument("--speed", type=float, default=1.0)
     p.add_argument("--wait", type=float, default=60.0)
@@ -139,7 +149,7 @@ def main() -> None:
     q.add_argument("--namespace", default="/rrmon")
     args = parser.parse_args()
     if args.cmd == "publish":
-        publish(args.bag, args.topic, args.reliable, args.speed, args.wait)
+        publish(args.bag, args.topics, args.reliable, args.speed, args.wait)
     else:
         listen(args.out, args.namespace)
 

@@ -278,3 +278,131 @@ def test_monitor_on_a_bag_publishes_over_dds_with_a_namespace(
         "qos": None,
         "published": ["/ward/rr_bpm", "/ward/status", "/ward/events"],
     }
+
+
+# ----------------------------------------------------------------- casualty location, live
+
+
+def _fix(t: float, lat: float, status: int = 0) -> object:
+    from rrmon.sources.ros2_types import NavSatFix_, NavSatStatus_, header
+
+    return NavSatFix_(header(t, "gps"), NavSatStatus_(status, 1), lat, 11.5, 520.0, [0.0] * 9, 0)
+
+
+def _camera_info(t: float) -> object:
+    from rrmon.sources.ros2_types import CameraInfo_, RegionOfInterest_, header
+
+    k = [457.0, 0.0, 320.0, 0.0, 457.0, 180.0, 0.0, 0.0, 1.0]
+    return CameraInfo_(
+        header(t, "cam"), 360, 640, "plumb_bob", [0.0] * 5, k, [1.0, 0, 0, 0, 1, 0, 0, 0, 1],
+        [0.0] * 12, 0, 0, RegionOfInterest_(0, 0, 0, 0, False),
+    )  # fmt: skip
+
+
+def test_live_fixes_and_intrinsics_over_dds_skip_no_fix_and_nan(
+    dds_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rrmon.sources.dds as dds
+    from rrmon.sources.dds import DdsGeo
+    from rrmon.sources.ros2_types import CameraInfo_, NavSatFix_
+
+    fixes, infos = _writer("/gps/fix", NavSatFix_), _writer("/cam/camera_info", CameraInfo_)
+    geo = DdsGeo("/gps/fix", "/cam/camera_info", "reliable")
+    try:
+        for w in (fixes, infos):
+            matched = w.get_publication_matched_status  # type: ignore[attr-defined]
+            _wait_for(lambda m=matched: m().current_count == 1, 60, "the readers to match")
+        fixes.write(_fix(100.0, 48.1))  # type: ignore[attr-defined]
+        _wait_for(lambda: geo.live.received == 1, 30, "the first fix")
+        assert geo.live.geo() is None  # no intrinsics yet: nobody can be placed
+        infos.write(_camera_info(100.0))  # type: ignore[attr-defined]
+        fixes.write(_fix(102.0, 0.0, status=-1))  # type: ignore[attr-defined]  # NO_FIX
+        fixes.write(_fix(104.0, math.nan))  # type: ignore[attr-defined]
+        fixes.write(_fix(106.0, 48.2))  # type: ignore[attr-defined]
+        _wait_for(lambda: geo.live.received == 2 and geo.live.ignored == 2, 30, "the fixes")
+        _wait_for(lambda: geo.live.geo() is not None, 30, "the CameraInfo")
+        g = geo.live.geo()
+        assert g is not None and g.intrinsics == (457.0, 457.0, 320.0, 180.0)
+        assert [f.lat for _t, f in g.fixes] == [48.1, 48.2]
+        assert g.fix_at(103.0).lat == g.fix_at(105.9).lat == 48.1  # type: ignore[union-attr]
+        assert g.fix_at(106.0).lat == 48.2 and g.fix_at(99.0) is None  # type: ignore[union-attr]
+        assert g.fix_at(116.5) is None  # older than 10 s: where the robot was
+        assert geo.warnings() == []
+    finally:
+        geo.close()
+    monkeypatch.setattr(dds, "DISCOVER_S", 1.0)
+    with pytest.raises(InputError, match=r"--fix-topic /fix: no .*NavSatFix topics present: /gps"):
+        DdsGeo("/fix", "/cam/camera_info")
+    with pytest.raises(
+        InputError, match=r"--camera-info-topic /gps/fix: .*\(it carries sensor_msgs/msg/Nav"
+    ):
+        DdsGeo("/gps/fix", "/gps/fix")
+
+
+@pytest.fixture(scope="module")
+def located_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One simulated person standing 4 m north, 40 s: NavSatFix without a fix or NaN
+    until 32 s (status -1 at 0, 0; NaN with status 0), then a fix every 2 s; CameraInfo."""
+    import av
+    from test_casualty_report import _geo_bag
+
+    tmp = tmp_path_factory.mktemp("located")
+    video = tmp / "one.mp4"
+    sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--distance", "4"]
+    sim += ["--resolution", "640x360", "--fps", "10", "--duration", "40"]
+    subprocess.run([*sim, "--breathing", "steady:15"], check=True, capture_output=True, timeout=600)
+    with av.open(str(video)) as container:
+        frames = [(1000.0 + i / 10, f.to_ndarray(format="rgb24"))
+                  for i, f in enumerate(container.decode(video=0))]  # fmt: skip
+    nan = math.nan
+    fixes = [
+        (1000.0 + s, 0.0, 0.0, 0.0, -1) if s % 4 else (1000.0 + s, nan, nan, nan, 0)
+        for s in range(0, 33, 2)
+    ]
+    fixes += [(1000.0 + s, 48.1, 11.5, 520.0, 0) for s in range(34, 41, 2)]
+    return _geo_bag(tmp / "bag", frames, fixes)
+
+
+@pytest.mark.slow
+def test_monitor_places_casualties_from_live_fix_and_camera_info_topics(
+    tmp_path: Path, dds_env: dict[str, str], procs: list[subprocess.Popen], located_bag: Path
+) -> None:
+    from test_casualty_report import GEO, _north_east
+
+    from rrmon.casualty import report_errors
+
+    image = "/cam/image_raw/compressed"
+    camera = subprocess.Popen(
+        [sys.executable, str(PEER), "publish", str(located_bag), image, "/gps/fix",
+         "/cam/camera_info", "--reliable"],
+        env=dds_env, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    procs.append(camera)
+    live, lines = tmp_path / "live.jsonl", tmp_path / "live_reports.jsonl"
+    monitor = subprocess.Popen(
+        [sys.executable, "-m", "rrmon", "monitor", f"ros2:{image}", "--ros2-transport", "dds",
+         "--ros2-qos", "reliable", "--stall", "1.5", "-q", "--jsonl", str(live),
+         "--casualty-reports", str(lines), "--json", str(tmp_path / "live.json"), *GEO],
+        env=dds_env, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    procs.append(monitor)
+    # the same bag read directly, while the robot publishes it live
+    bag_lines = tmp_path / "bag_reports.jsonl"
+    _run(str(located_bag), "-q", "--casualty-reports", str(bag_lines), *GEO)
+    expected = _lines(bag_lines)
+    assert camera.wait(timeout=120) == 0
+    _wait_for(lambda: any(r.get("event") == "source_lost" for r in _lines(live)), 60, "loss")
+    monitor.send_signal(signal.SIGINT)
+    assert monitor.wait(timeout=60) == 0
+
+    reports = _lines(lines)
+    assert reports == expected  # the bag's reports: the same fixes, boxes and times
+    assert len(reports) == 2 and all(report_errors(r) == [] for r in reports)
+    # before 32 s only NO_FIX (at 0, 0) and NaN fixes came: no location, never 0, 0 or NaN
+    assert "location" not in reports[0] and reports[0]["assessment_time"] < 34.0
+    north, east = _north_east(reports[1])
+    assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0
+    assert reports[1]["location"]["alt"] == 520.0
+    report = json.loads((tmp_path / "live.json").read_text())
+    assert report["ros2"]["subscribed"] == [image, "/gps/fix", "/cam/camera_info"]
+    assert report["warnings"] == []

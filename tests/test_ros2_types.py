@@ -19,9 +19,13 @@ from rosbags.typesys.store import Nodetype
 
 from rrmon.sources.ros2_types import (
     MESSAGE_TYPES,
+    CameraInfo_,
     CompressedImage_,
     Float32_,
     Image_,
+    NavSatFix_,
+    NavSatStatus_,
+    RegionOfInterest_,
     String_,
     dds_topic,
     dds_type_name,
@@ -31,6 +35,10 @@ from rrmon.sources.ros2_types import (
 
 STORES = (Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY)
 BASE = {
+    idl.int8: "int8",
+    idl.uint16: "uint16",
+    idl.float64: "float64",
+    bool: "bool",
     idl.int32: "int32",
     idl.uint32: "uint32",
     idl.uint8: "uint8",
@@ -48,6 +56,11 @@ def _layout(cls: type[IdlStruct]) -> list[tuple[str, object]]:
         elif isinstance(hint, type) and issubclass(hint, IdlStruct):
             ros = next(k for k, v in MESSAGE_TYPES.items() if v is hint)
             out.append((name, (Nodetype.NAME, ros)))
+        elif arrays := [a for a in typing.get_args(hint) if isinstance(a, idl.array)]:
+            (arr,) = arrays
+            out.append(
+                (name, (Nodetype.ARRAY, ((Nodetype.BASE, (BASE[arr.subtype], 0)), arr.length)))
+            )
         else:
             (seq,) = [a for a in typing.get_args(hint) if isinstance(a, idl.sequence)]
             assert seq.max_length is None
@@ -58,8 +71,7 @@ def _layout(cls: type[IdlStruct]) -> list[tuple[str, object]]:
 @pytest.mark.parametrize("store", STORES, ids=lambda s: s.name)
 @pytest.mark.parametrize("ros_type", sorted(MESSAGE_TYPES))
 def test_field_layout_is_ros2s(store: Stores, ros_type: str) -> None:
-    consts, fields = get_typestore(store).fielddefs[ros_type]
-    assert consts == []
+    _consts, fields = get_typestore(store).fielddefs[ros_type]  # constants: not on the wire
     assert _layout(MESSAGE_TYPES[ros_type]) == [(n, tuple(t)) for n, t in fields]
 
 
@@ -105,6 +117,56 @@ def test_cdr_bytes_match_rosbags_both_ways() -> None:
             CompressedImage_(header(1717.25, "front_camera"), "jpeg", jpeg.tobytes()),
         ),
         ("std_msgs/msg/Float32", types["std_msgs/msg/Float32"](14.5), Float32_(14.5)),
+        (
+            "sensor_msgs/msg/NavSatFix",
+            types["sensor_msgs/msg/NavSatFix"](
+                hdr,
+                types["sensor_msgs/msg/NavSatStatus"](-1, 1),
+                48.1,
+                11.5,
+                520.25,
+                np.arange(9.0),
+                2,
+            ),
+            NavSatFix_(
+                header(1717.25, "front_camera"),
+                NavSatStatus_(-1, 1),
+                48.1,
+                11.5,
+                520.25,
+                list(np.arange(9.0)),
+                2,
+            ),
+        ),
+        (
+            "sensor_msgs/msg/CameraInfo",
+            types["sensor_msgs/msg/CameraInfo"](
+                hdr,
+                360,
+                640,
+                "plumb_bob",
+                np.array([0.1, -0.2, 0, 0, 0.05]),
+                np.arange(9.0),
+                np.eye(3).ravel(),
+                np.arange(12.0),
+                1,
+                2,
+                types["sensor_msgs/msg/RegionOfInterest"](1, 2, 3, 4, True),
+            ),
+            CameraInfo_(
+                header(1717.25, "front_camera"),
+                360,
+                640,
+                "plumb_bob",
+                [0.1, -0.2, 0, 0, 0.05],
+                list(np.arange(9.0)),
+                list(np.eye(3).ravel()),
+                list(np.arange(12.0)),
+                1,
+                2,
+                RegionOfInterest_(1, 2, 3, 4, True),
+            ),
+        ),
         ("std_msgs/msg/String", types["std_msgs/msg/String"]("{}"), String_("{}")),
     ]
     for ros_type, theirs, ours in cases:

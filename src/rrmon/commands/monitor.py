@@ -155,10 +155,10 @@ def monitor_command(
         help="Folder of reports not yet acknowledged [~/.local/state/rrmon/outbox/…].",
     ),
     fix_topic: str = typer.Option(
-        None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
+        None, "--fix-topic", help="Bag or ros2: input: NavSatFix topic, to place casualties."
     ),
     camera_info_topic: str = typer.Option(
-        None, "--camera-info-topic", help="Bag input: the camera's CameraInfo topic."
+        None, "--camera-info-topic", help="Bag or ros2: input: the camera's CameraInfo topic."
     ),
     heading: float = typer.Option(
         None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
@@ -230,7 +230,9 @@ def monitor_command(
     if any(v is not None for v in (fix_topic, camera_info_topic, heading)):
         if casualty_reports is None and delivery is None:
             raise UsageError("--fix-topic places casualties for --casualty-reports or --report-url")
-        geo = _geo(source, fix_topic, camera_info_topic, heading, where)
+        geo = _geo(source, fix_topic, camera_info_topic, heading, where, live=bool(ros2_specs))
+        if ros2_specs and transport != "dds":
+            raise UsageError("--fix-topic with a ros2: input needs --ros2-transport dds")
     board_at = parse_endpoint(board, "--board") if board is not None else None
     board_token = None
     if board_token_file is not None:
@@ -262,7 +264,7 @@ def monitor_command(
     started = time.time()
     jsonl_sink: JsonlSink | None = None
     fox = None
-    reporter = http = reports_sink = board_server = None
+    reporter = http = reports_sink = board_server = live_geo = None
     try:
         with ExitStack() as stack:
             sinks: list[Sink] = []
@@ -270,6 +272,13 @@ def monitor_command(
                 jsonl_sink = JsonlSink(jsonl)
                 stack.callback(jsonl_sink.close)  # closing twice (below) is harmless
                 sinks.append(jsonl_sink)
+            if fix_topic is not None and geo is None:  # live: subscribed before the images
+                from rrmon.sources.dds import DdsGeo
+                from rrmon.sources.topic import SENSOR_DATA
+
+                assert camera_info_topic is not None
+                live_geo = DdsGeo(fix_topic, camera_info_topic, ros2_qos or SENSOR_DATA)
+                stack.callback(live_geo.close)
             sources = open_inputs(req.inputs, req.source_options, stack, ros2_options)
             choice = choose_modality(sources, modality, profile)
             merged = MultiSource(sources)
@@ -313,11 +322,12 @@ def monitor_command(
                     if pending:
                         console.print(f"casualty reports: replaying {pending} from the outbox")
                 locate = None
-                if geo is not None:
+                if fix_topic is not None:
                     assert heading is not None
+                    current = live_geo.live.geo if live_geo is not None else lambda: geo
 
                     def locate(cid: int, t_s: float) -> Any:
-                        return _place(monitor, geo, heading, cid, t_s)
+                        return _place(monitor, current(), heading, cid, t_s)
 
                 reporter = CasualtyReporter(
                     deliveries, location=where, drone_id=system, locate=locate
@@ -352,6 +362,8 @@ def monitor_command(
             tel = stack.enter_context(telemetry_context(telemetry, telemetry_interval, timer))
             ended = run_monitor(stream, monitor)  # Ctrl-C from here on ends the session
             warnings = [w for s in sources.values() for w in s.warnings]
+            if live_geo is not None:
+                warnings += live_geo.warnings()
     except KeyboardInterrupt:  # before the session started (opening a slow stream …)
         raise Interrupted(
             f"interrupted; nothing written{kept_telemetry(telemetry, started)}"
@@ -361,6 +373,8 @@ def monitor_command(
     report.update(getattr(sources[monitor.segment.modality], "extra", {}))
     if transport is not None:
         report["ros2"] = _ros2_section(transport, ros2_specs, ros2_qos, ros_namespace)
+        if live_geo is not None:
+            report["ros2"]["subscribed"] += [live_geo.fix_topic, live_geo.info_topic]
         if reporter is not None:
             from rrmon.sinks.ros2 import REPORT_TOPIC, namespace_prefix
 
@@ -400,8 +414,11 @@ def monitor_command(
             raise OutputError(error)
 
 
-def _geo(source: str | None, fix: str | None, info: str | None, heading: Any, where: Any) -> Any:
-    """The input bag's fixes and intrinsics (``rrmon.sources.navsat``), read up front."""
+def _geo(
+    source: str | None, fix: str | None, info: str | None, heading: Any, where: Any, live: bool
+) -> Any:
+    """The input bag's fixes and intrinsics (``rrmon.sources.navsat``), read up front;
+    None for live topics (``ros2:`` inputs), subscribed to with the images (``DdsGeo``)."""
     from rrmon.inputs import split_bag_topic
     from rrmon.sources.navsat import read_geo
 
@@ -409,13 +426,16 @@ def _geo(source: str | None, fix: str | None, info: str | None, heading: Any, wh
         raise UsageError("--fix-topic, --camera-info-topic and --heading go together")
     if where is not None:
         raise UsageError("--fix-topic places casualties; not with --location")
+    if live:
+        return None
     if source is None:
         raise UsageError("--fix-topic reads the bag given as SOURCE")
     return read_geo(split_bag_topic(source)[0], fix, info)
 
 
 def _place(monitor: Any, geo: Any, heading: float, cid: int, t_s: float) -> Any:
-    """Where casualty ``cid`` is at session time ``t_s``: its box now, the fix then."""
+    """Where casualty ``cid`` is at session time ``t_s``: its box now, the fix then
+    (none without a ``geo``: no CameraInfo yet from a live topic)."""
     from rrmon.casualty import SINGLE_SUBJECT_ID
     from rrmon.sources.navsat import locate_people
 
@@ -425,7 +445,7 @@ def _place(monitor: Any, geo: Any, heading: float, cid: int, t_s: float) -> Any:
     else:
         subject = engine.subject if cid == SINGLE_SUBJECT_ID else None
     person = subject.record.person if subject is not None else None
-    if person is None or monitor.t0 is None:
+    if geo is None or person is None or monitor.t0 is None:
         return None
     return locate_people(geo, heading, {cid: person.box}, {cid: monitor.t0 + t_s}).get(cid)
 

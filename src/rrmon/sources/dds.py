@@ -15,7 +15,9 @@ which Fast DDS and Cyclone DDS both speak, so a ``pip install`` is enough on the
   asked for; writers are reliable, keep last 10 (ROS 2's default) and write XCDR1, the
   representation every ROS 2 middleware reads.
 
-One participant per domain serves every source and publisher of the process.
+One participant per domain serves every source and publisher of the process. ``DdsGeo``
+subscribes the same way to a ``sensor_msgs/NavSatFix`` and a ``CameraInfo`` topic, for
+placing casualties (``rrmon.sources.navsat``).
 """
 
 from __future__ import annotations
@@ -23,10 +25,12 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Callable, Sequence
 from functools import cache
 from typing import Any
 
 from rrmon.errors import InputError, UsageError
+from rrmon.sources.navsat import CAMERA_INFO, NAVSATFIX, LiveGeo
 from rrmon.sources.rosbag import IMAGE_TYPES
 from rrmon.sources.topic import (
     DISCOVER_S,
@@ -35,6 +39,7 @@ from rrmon.sources.topic import (
     SENSOR_DEPTH,
     TopicSource,
     Transport,
+    check_qos,
 )
 
 MAX_DOMAIN_ID = 232  # the highest ROS_DOMAIN_ID whose ports fit (ROS 2 "domain ID" guide)
@@ -134,6 +139,31 @@ def discover_type(dp: Any, ros_topic: str, timeout_s: float) -> tuple[str | None
     return seen.get(ros_topic), seen
 
 
+def take_samples(readers: Sequence[tuple[Any, Callable[[Any], None]]], stop: Any) -> None:
+    """Hand each valid sample of each ``(reader, offer)`` to its ``offer`` as it arrives,
+    until ``stop`` (a ``threading.Event``) is set. A sample that does not decode raises."""
+    from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+    from cyclonedds.util import duration
+
+    waitset = WaitSet(readers[0][0].participant)
+    any_state = SampleState.Any | ViewState.Any | InstanceState.Any
+    conditions = [ReadCondition(reader, any_state) for reader, _offer in readers]
+    for condition in conditions:
+        waitset.attach(condition)
+    tick = duration(milliseconds=100)
+    try:
+        while not stop.is_set():
+            waitset.wait(tick)
+            for reader, offer in readers:
+                for sample in reader.take(N=64):
+                    info = getattr(sample, "sample_info", None)
+                    if info is not None and info.valid_data:
+                        offer(sample)
+    finally:
+        for condition in conditions:
+            waitset.detach(condition)
+
+
 class DdsSource(TopicSource):
     """A live ROS 2 image topic over DDS; iterate to get ``Frame`` objects."""
 
@@ -172,25 +202,71 @@ class DdsSource(TopicSource):
 
     def _receive(self, reader: Any) -> None:
         """Take samples as they arrive until closed (the reader dies with this frame)."""
-        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
-        from cyclonedds.util import duration
-
-        waitset = WaitSet(reader.participant)
-        condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
-        waitset.attach(condition)
-        tick = duration(milliseconds=100)
         try:
-            while not self._stop.is_set():
-                waitset.wait(tick)
-                for sample in reader.take(N=64):
-                    info = getattr(sample, "sample_info", None)
-                    if info is not None and info.valid_data:
-                        self._offer(sample)
+            take_samples([(reader, self._offer)], self._stop)
         except Exception as exc:  # a sample that does not decode: the consumer raises it
             self._fail(exc)
-        finally:
-            waitset.detach(condition)
 
     def _shutdown(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+class DdsGeo:
+    """Live ``--fix-topic`` and ``--camera-info-topic`` over DDS, into ``self.live``.
+
+    Each topic's type is checked on the graph (waiting up to ``DISCOVER_S``) like an
+    image topic's, and read with the images' QoS; every message goes to the ``LiveGeo``
+    (``offer_fix``, ``offer_info``) from a receiving thread, until ``close``.
+    """
+
+    def __init__(self, fix_topic: str, info_topic: str, qos: str = SENSOR_DATA) -> None:
+        require_cyclonedds()
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+
+        from rrmon.sources.ros2_types import MESSAGE_TYPES, dds_topic
+
+        self.fix_topic, self.info_topic = fix_topic, info_topic
+        self.live = LiveGeo()
+        self.error: str | None = None
+        domain = domain_id()
+        dp = participant(domain)
+        readers = []
+        for topic, want, option, offer in (
+            (fix_topic, NAVSATFIX, "--fix-topic", self.live.offer_fix),
+            (info_topic, CAMERA_INFO, "--camera-info-topic", self.live.offer_info),
+        ):
+            if not topic.startswith("/"):
+                raise InputError(f"{option} {topic}: give the topic's full name, e.g. /gps/fix")
+            msgtype, seen = discover_type(dp, topic, DISCOVER_S)
+            if msgtype != want:
+                have = ", ".join(sorted(t for t, ty in seen.items() if ty == want)) or "none"
+                found = (
+                    f"it carries {msgtype}" if msgtype else f"no publisher within {DISCOVER_S:g} s"
+                )
+                raise InputError(
+                    f"{option} {topic}: no {want} topic on ROS_DOMAIN_ID {domain} ({found}); "
+                    f"{want} topics present: {have}"
+                )
+            topic_ = Topic(dp, dds_topic(topic), MESSAGE_TYPES[want])
+            readers.append((DataReader(dp, topic_, qos=reader_qos(check_qos(qos))), offer))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, args=(readers,), daemon=True)
+        self._thread.name = f"rrmon-dds{fix_topic}"
+        self._thread.start()
+
+    def _receive(self, readers: list[tuple[Any, Callable[[Any], None]]]) -> None:
+        try:
+            take_samples(readers, self._stop)
+        except Exception as exc:  # a message that does not decode: no more locations
+            self.error = f"--fix-topic {self.fix_topic}: receiving failed ({exc})"
+
+    def warnings(self) -> list[str]:
+        """Why casualties could not be placed (``LiveGeo.warnings``, a receiving error)."""
+        out = self.live.warnings(self.fix_topic, self.info_topic)
+        return out + ([self.error] if self.error else [])
+
+    def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)

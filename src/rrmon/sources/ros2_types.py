@@ -21,7 +21,17 @@ from dataclasses import dataclass
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl._machinery import BytesMachine, PlainCdrV2SequenceOfPrimitiveMachine
-from cyclonedds.idl.types import float32, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import (
+    array,
+    float32,
+    float64,
+    int8,
+    int32,
+    sequence,
+    uint8,
+    uint16,
+    uint32,
+)
 
 ROS_TOPIC_PREFIX = "rt"
 
@@ -98,6 +108,55 @@ class String_(IdlStruct, typename="std_msgs.msg.dds_.String_"):
     data: str
 
 
+@dataclass
+class NavSatStatus_(IdlStruct, typename="sensor_msgs.msg.dds_.NavSatStatus_"):
+    """``sensor_msgs/msg/NavSatStatus`` (``status`` -1: no fix; 0 to 2: a fix)."""
+
+    status: int8
+    service: uint16
+
+
+@dataclass
+class NavSatFix_(IdlStruct, typename="sensor_msgs.msg.dds_.NavSatFix_"):
+    """``sensor_msgs/msg/NavSatFix``."""
+
+    header: Header_
+    status: NavSatStatus_
+    latitude: float64
+    longitude: float64
+    altitude: float64
+    position_covariance: array[float64, 9]
+    position_covariance_type: uint8
+
+
+@dataclass
+class RegionOfInterest_(IdlStruct, typename="sensor_msgs.msg.dds_.RegionOfInterest_"):
+    """``sensor_msgs/msg/RegionOfInterest``."""
+
+    x_offset: uint32
+    y_offset: uint32
+    height: uint32
+    width: uint32
+    do_rectify: bool
+
+
+@dataclass
+class CameraInfo_(IdlStruct, typename="sensor_msgs.msg.dds_.CameraInfo_"):
+    """``sensor_msgs/msg/CameraInfo``."""
+
+    header: Header_
+    height: uint32
+    width: uint32
+    distortion_model: str
+    d: sequence[float64]
+    k: array[float64, 9]
+    r: array[float64, 9]
+    p: array[float64, 12]
+    binning_x: uint32
+    binning_y: uint32
+    roi: RegionOfInterest_
+
+
 def _octets(cls: type, field: str = "data") -> None:
     """Carry ``sequence<uint8>`` ``field`` as ``bytes``: the same bytes on the wire."""
     idl = cls.__idl__  # type: ignore[attr-defined]
@@ -117,6 +176,10 @@ MESSAGE_TYPES: dict[str, type[IdlStruct]] = {
     "sensor_msgs/msg/CompressedImage": CompressedImage_,
     "std_msgs/msg/Float32": Float32_,
     "std_msgs/msg/String": String_,
+    "sensor_msgs/msg/NavSatStatus": NavSatStatus_,
+    "sensor_msgs/msg/NavSatFix": NavSatFix_,
+    "sensor_msgs/msg/RegionOfInterest": RegionOfInterest_,
+    "sensor_msgs/msg/CameraInfo": CameraInfo_,
 }
 
 
