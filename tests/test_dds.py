@@ -406,3 +406,20 @@ def test_monitor_places_casualties_from_live_fix_and_camera_info_topics(
     report = json.loads((tmp_path / "live.json").read_text())
     assert report["ros2"]["subscribed"] == [image, "/gps/fix", "/cam/camera_info"]
     assert report["warnings"] == []
+
+
+def test_live_fix_topics_need_the_dds_transport(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from test_casualty_report import GEO
+
+    import rrmon.sources.ros2 as ros2
+
+    out = ["--casualty-reports", str(tmp_path / "r.jsonl")]
+    with pytest.raises(UsageError, match="go together"):
+        _run("ros2:/cam", *out, "--fix-topic", "/gps/fix")
+    with pytest.raises(UsageError, match="not with --location"):
+        _run("ros2:/cam", *out, *GEO, "--location", "48.1,11.5")
+    monkeypatch.setattr(ros2, "resolve_transport", lambda choice: "rclpy")  # a sourced ROS 2
+    with pytest.raises(UsageError, match="needs --ros2-transport dds"):
+        _run("ros2:/cam", *out, *GEO)
