@@ -53,6 +53,9 @@ REKEY_SHIFT = 0.08  # of the small width: the key frame is renewed beyond this s
 REKEY_SCALE = 0.06  # ... or this relative scale change, ...
 REKEY_DEG = 4.0  # ... or this rotation, ...
 REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still track
+# the camera's motion is what most of the scene's tracked corners agree on: a minority
+# consensus (6 of 50 on a still, noisy NIR wall, turning it by 4°) is a coincidence
+CONSENSUS = 0.5
 MIN_SCENE = 0.25  # share of the frame outside the people below which nothing is measured
 LK_WINDOW, LK_LEVELS = (11, 11), 2  # Lucas–Kanade window (small px) and pyramid levels
 FEATURES, REFERENCE, NONE = "features", "reference", "none"
@@ -241,7 +244,8 @@ def fit_similarity(
     puts small pixel ``p`` at full ``(p + ½)/scale − ½``); RANSAC (``RANSAC_PX`` small
     pixels) then a Levenberg–Marquardt refinement on the inliers (OpenCV's
     ``estimateAffinePartial2D``), about the full frame's ``centre``. The identity
-    (``method`` none) where fewer than ``MIN_FEATURES`` corners or inliers remain.
+    (``method`` none) where fewer than ``MIN_FEATURES`` corners or inliers remain, or
+    where the inliers are less than ``CONSENSUS`` of the corners.
     """
     if len(src) < MIN_FEATURES:
         return Similarity()
@@ -251,7 +255,7 @@ def fit_similarity(
         a, b, method=cv2.RANSAC, ransacReprojThreshold=RANSAC_PX / scale, maxIters=500,
         confidence=0.995, refineIters=20,
     )  # fmt: skip
-    if m is None or inl is None or int(inl.sum()) < MIN_FEATURES:
+    if m is None or inl is None or int(inl.sum()) < max(MIN_FEATURES, CONSENSUS * len(src)):
         return Similarity()
     keep = inl.ravel().astype(bool)
     pred = a[keep] @ m[:, :2].T + m[:, 2]
