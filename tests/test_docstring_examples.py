@@ -21,6 +21,7 @@ STAGES = (
     "rrmon.casualty",
     "rrmon.board.state",
     "rrmon.sources.navsat",
+    "rrmon.platform_motion",
     "rrmon.sinks.casualty",
 )
 

@@ -22,7 +22,16 @@ from rrmon.sources.ros2_types import (
     CompressedImage_,
     Float32_,
     Image_,
+    Imu_,
+    Odometry_,
+    Point_,
+    Pose_,
+    PoseWithCovariance_,
+    Quaternion_,
     String_,
+    Twist_,
+    TwistWithCovariance_,
+    Vector3_,
     dds_topic,
     dds_type_name,
     header,
@@ -35,6 +44,7 @@ BASE = {
     idl.uint32: "uint32",
     idl.uint8: "uint8",
     idl.float32: "float32",
+    idl.float64: "float64",
     str: "string",
 }
 
@@ -48,6 +58,11 @@ def _layout(cls: type[IdlStruct]) -> list[tuple[str, object]]:
         elif isinstance(hint, type) and issubclass(hint, IdlStruct):
             ros = next(k for k, v in MESSAGE_TYPES.items() if v is hint)
             out.append((name, (Nodetype.NAME, ros)))
+        elif arrays := [a for a in typing.get_args(hint) if isinstance(a, idl.array)]:
+            (arr,) = arrays
+            out.append(
+                (name, (Nodetype.ARRAY, ((Nodetype.BASE, (BASE[arr.subtype], 0)), arr.length)))
+            )
         else:
             (seq,) = [a for a in typing.get_args(hint) if isinstance(a, idl.sequence)]
             assert seq.max_length is None
@@ -87,6 +102,50 @@ def _ros(store: object, t: float) -> tuple[object, object]:
     return types, types["std_msgs/msg/Header"](stamp=stamp, frame_id="front_camera")
 
 
+COV9 = [0.01 * k for k in range(9)]
+COV36 = [0.001 * k for k in range(36)]
+
+
+def _ros_imu(types: dict, hdr: object) -> object:
+    v3, q = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    cov = np.array(COV9)
+    return types["sensor_msgs/msg/Imu"](
+        hdr, q(0.1, 0.2, 0.3, 0.9), cov, v3(0.5, -0.25, 1.5), cov, v3(0.0, 0.1, 9.81), cov
+    )
+
+
+def _dds_imu() -> Imu_:
+    return Imu_(
+        header(1717.25, "front_camera"), Quaternion_(0.1, 0.2, 0.3, 0.9), COV9,
+        Vector3_(0.5, -0.25, 1.5), COV9, Vector3_(0.0, 0.1, 9.81), COV9,
+    )  # fmt: skip
+
+
+def _ros_odometry(types: dict, hdr: object) -> object:
+    v3, q = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    pose = types["geometry_msgs/msg/Pose"](
+        types["geometry_msgs/msg/Point"](1.0, 2.0, 0.5), q(0.0, 0.0, 0.0, 1.0)
+    )
+    twist = types["geometry_msgs/msg/Twist"](v3(0.8, 0.0, 0.0), v3(0.0, 0.0, 0.3))
+    return types["nav_msgs/msg/Odometry"](
+        hdr,
+        "base_link",
+        types["geometry_msgs/msg/PoseWithCovariance"](pose, np.array(COV36)),
+        types["geometry_msgs/msg/TwistWithCovariance"](twist, np.array(COV36)),
+    )
+
+
+def _dds_odometry() -> Odometry_:
+    pose = Pose_(Point_(1.0, 2.0, 0.5), Quaternion_(0.0, 0.0, 0.0, 1.0))
+    twist = Twist_(Vector3_(0.8, 0.0, 0.0), Vector3_(0.0, 0.0, 0.3))
+    return Odometry_(
+        header(1717.25, "front_camera"),
+        "base_link",
+        PoseWithCovariance_(pose, COV36),
+        TwistWithCovariance_(twist, COV36),
+    )
+
+
 def test_cdr_bytes_match_rosbags_both_ways() -> None:
     store = get_typestore(Stores.ROS2_HUMBLE)
     types, hdr = _ros(store, 1717.25)
@@ -105,6 +164,8 @@ def test_cdr_bytes_match_rosbags_both_ways() -> None:
             CompressedImage_(header(1717.25, "front_camera"), "jpeg", jpeg.tobytes()),
         ),
         ("std_msgs/msg/Float32", types["std_msgs/msg/Float32"](14.5), Float32_(14.5)),
+        ("sensor_msgs/msg/Imu", _ros_imu(types, hdr), _dds_imu()),
+        ("nav_msgs/msg/Odometry", _ros_odometry(types, hdr), _dds_odometry()),
         ("std_msgs/msg/String", types["std_msgs/msg/String"]("{}"), String_("{}")),
     ]
     for ros_type, theirs, ours in cases:

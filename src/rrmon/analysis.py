@@ -19,6 +19,7 @@ from rrmon.config import Modality, Profile, load_profile
 from rrmon.engine import Engine, run
 from rrmon.inputs import is_ros2, is_stream
 from rrmon.modality import AUTO, choose_modality
+from rrmon.platform_motion import PlatformFeed
 from rrmon.pose import PoseEstimator
 from rrmon.pose.backends import WarmingPose, load_pose
 from rrmon.report import build_report
@@ -46,6 +47,7 @@ class Request:
     device: str | None = None
     roi: FixedRoi | None = None
     source_options: dict[str, Any] = field(default_factory=dict)
+    platform: PlatformFeed | None = None  # the robot's IMU / odometry (rrmon.platform_motion)
 
 
 @dataclass
@@ -100,16 +102,20 @@ def build_engine(
     roi: FixedRoi | None,
     timer: StageTimer | None = None,
     pose: PoseEstimator | None = None,
+    platform: PlatformFeed | None = None,
 ) -> Engine:
-    """An engine for one camera: ``pose`` or the profile's, or a fixed ROI."""
+    """An engine for one camera: ``pose`` or the profile's, or a fixed ROI; ``platform``
+    the robot's own motion where it publishes it."""
     if roi is not None:
         return Engine(
             profile,
             modality,
             fixed_roi=partial(fixed_roi_box, roi, min_px=profile.signal.grid_size),
             timer=timer,
+            platform=platform,
         )
-    return Engine(profile, modality, pose=pose or load_pose(profile.pose), timer=timer)
+    pose = pose or load_pose(profile.pose)
+    return Engine(profile, modality, pose=pose, timer=timer, platform=platform)
 
 
 def analyze(
@@ -131,7 +137,9 @@ def analyze(
         )
         choice = choose_modality(sources, req.modality, profile)
         source = sources[choice.modality]
-        engine = build_engine(profile, choice.modality, req.roi, timer, pose=warming)
+        engine = build_engine(
+            profile, choice.modality, req.roi, timer, pose=warming, platform=req.platform
+        )
         if on_start:
             on_start(source)
         log = run(prefetch(source), engine, on_window=on_window, on_frame=on_frame)

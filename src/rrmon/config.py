@@ -265,7 +265,9 @@ class EgoMotionConfig(_Strict):
     The motion is measured on a gray copy ``width_px`` wide, from up to ``max_features``
     corners outside the people's boxes grown by ``mask_margin``. A window whose chest
     the camera moved by more than ``moving_fraction`` of the frame width (rms) is a
-    moving window (``rrmon.window.motion_gate``).
+    moving window (``rrmon.window.motion_gate``); where the robot publishes its IMU or
+    odometry, also one whose motion would move the chest's image that far at the focal
+    length of a camera of ``hfov_deg`` (``rrmon.platform_motion``).
     """
 
     # Off by default until the estimate holds on noisy, dark scenes: on simulated still
@@ -310,6 +312,13 @@ class EgoMotionConfig(_Strict):
         gt=0.0,
         le=90.0,
         description="the same for the camera's rotation",
+    )
+    hfov_deg: float = Field(
+        default=70.0,
+        gt=1.0,
+        lt=179.0,
+        description="the camera's horizontal field of view, for its focal length where no "
+        "CameraInfo gives it (the IMU/odometry gate, rrmon.platform_motion)",
     )
 
 

@@ -11,7 +11,8 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
    become one sample row of a bounded buffer, with the camera's pose;
 3. every ``step_s``: ``rrmon.window.analyse_window`` judges the last ``window_s`` seconds
    (with ``history_s`` before them), given the rates of the last accepted windows and
-   the camera's motion at the chest over them.
+   the camera's motion at the chest over them, and the robot's own motion over the
+   window where it publishes it (``platform``: IMU, odometry; ``rrmon.platform_motion``).
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
@@ -38,6 +39,7 @@ from rrmon.config import Modality, Profile
 from rrmon.egomotion import EgoTracker, decompose, summarise
 from rrmon.extract import INTENSITY, MEASURES, MOTION, channel_for
 from rrmon.frames import Box, Frame, resized
+from rrmon.platform_motion import PlatformCheck, PlatformFeed, platform_check
 from rrmon.pose import PoseEstimator
 from rrmon.pose.tracker import Subject, Tracker
 from rrmon.timing import StageTimer
@@ -86,6 +88,11 @@ class Clock:
             t = t_raw + self._offset
         self.t_last = t
         return t - self.t_first
+
+    def source_time(self, t: float) -> float:
+        """The source's timestamp of engine time ``t`` (on the timeline since the last
+        re-base)."""
+        return t + (self.t_first or 0.0) - self._offset
 
 
 @dataclass
@@ -162,8 +169,10 @@ class Engine:
         pose: PoseEstimator | None = None,
         fixed_roi: Box | Callable[[tuple[int, int]], Box] | None = None,
         timer: StageTimer | None = None,
+        platform: PlatformFeed | None = None,
     ) -> None:
         self.profile = profile
+        self.platform = platform  # the robot's IMU / odometry samples, on the source's clock
         self.modality = modality
         self.method = WindowMethod.from_profile(profile, modality)
         self.channel = channel_for(modality)
@@ -457,9 +466,27 @@ class Engine:
             px_per_m=subject.px_per_m,
             index=k,
             whole_trace=series.analysed == 0,
+            platform=self._platform_check(subject, start, end),
         )
         series.analysed += 1
         return replace(w, person_id=subject.track_id)
+
+    def _platform_check(self, subject: Subject, start: float, end: float) -> PlatformCheck | None:
+        """The robot's own motion over ``[start, end]`` (``rrmon.platform_motion``) at
+        ``subject``'s chest, or None without samples covering it."""
+        if self.platform is None or self.shape is None:
+            return None
+        width, e = self.shape[1], self.profile.ego
+        a, b = self.clock.source_time(start), self.clock.source_time(end)
+        return platform_check(
+            self.platform.samples(a, b),
+            a,
+            b,
+            focal_px=self.platform.focal_px(width, e.hfov_deg),
+            threshold_px=e.moving_fraction * width,
+            max_gap_s=self.profile.window.max_gap_s,
+            px_per_m=subject.px_per_m,
+        )
 
 
 def run(

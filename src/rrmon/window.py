@@ -47,6 +47,7 @@ from rrmon.filtering import (
     top_k_by_periodicity,
 )
 from rrmon.jsonfmt import rounded
+from rrmon.platform_motion import PlatformCheck
 from rrmon.rate import below_band, cross_window_check, window_rate
 from rrmon.reasons import Reason
 from rrmon.sqi import SqiResult, assess_window
@@ -152,7 +153,10 @@ class WindowResult:
     ``motion_*`` fields the camera's own motion at the chest over the window
     (``MotionCheck``; None without a measurement): rms displacement, rotation and zoom
     ranges, the fit's residual, the motion's dominant frequency and the share of the
-    chest's in-band power it explained; ``camera_moving`` whether it counted as moving;
+    chest's in-band power it explained; ``camera_moving`` whether it counted as moving
+    (by the image's estimate or the robot's own IMU and odometry); the ``platform_*``
+    fields the robot's rms angular rate and speed and the chest's image displacement
+    they imply (``rrmon.platform_motion.PlatformCheck``; None without their samples);
     ``person_id`` is the person's identity with ``--people all`` (None for the single
     subject: the report's windows stay as they were). ``trace_t``,
     ``trace_y`` are the newest stretch of the breathing signal in its own units at
@@ -188,6 +192,9 @@ class WindowResult:
     motion_residual_px: float | None = None
     motion_hz: float | None = None
     motion_explained: float | None = None
+    platform_angular_rate_dps: float | None = None
+    platform_speed_mps: float | None = None
+    platform_motion_px: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -234,6 +241,9 @@ class WindowResult:
             "motion_residual_px": rounded(self.motion_residual_px, 3),
             "motion_hz": rounded(self.motion_hz, 3),
             "motion_explained": rounded(self.motion_explained, 4),
+            "platform_angular_rate_dps": rounded(self.platform_angular_rate_dps, 3),
+            "platform_speed_mps": rounded(self.platform_speed_mps, 3),
+            "platform_motion_px": rounded(self.platform_motion_px, 3),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
@@ -321,6 +331,7 @@ def analyse_window(
     index: int = 0,
     whole_trace: bool = True,
     motion: EgoMotionSummary | None = None,
+    platform: PlatformCheck | None = None,
 ) -> tuple[WindowResult, WindowHistory]:
     """Judge the window ``[start, end]`` and estimate its rate (paper §III-C…E).
 
@@ -347,6 +358,11 @@ def analyse_window(
         run), or only its newest step.
     motion : the camera's motion for measures that carry none of their own (an array
         ``x``), or None for a camera taken as still.
+    platform : the robot's own motion over the window from its IMU or odometry
+        (``rrmon.platform_motion.platform_check``), or None without their samples. It
+        can only add "moving": a window it calls moving is compensated with the image's
+        estimate where there is one, and gives no rate (``camera_motion``) where there
+        is none.
 
     Returns the window and the history for the next window.
 
@@ -383,6 +399,8 @@ def analyse_window(
             bu = resample_uniform(ts, s.background[seg], fps, t_first, end)[1]
         ego = s.ego if s.ego is not None else motion
         moves[name] = mc = motion_check(ego, start, end, method.ego) if ego is not None else None
+        if mc is not None and platform is not None and platform.moving and not mc.moving:
+            moves[name] = mc = dataclasses.replace(mc, moving=True)  # the robot says so
         before[name] = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
         if mc is not None and mc.moving:
             assert ego is not None
@@ -487,10 +505,14 @@ def analyse_window(
         trace_t=trace_t,
         trace_y=trace_y,
     )
+    after = WindowHistory(rates, breathing)
+    if platform is not None:
+        result = with_platform(result, platform)
     if moves[measure] is not None:
-        after = WindowHistory(rates, breathing)
         return with_motion(result, history, after, moves[measure], method.ego)
-    return result, WindowHistory(rates=rates, breathing=breathing)
+    if platform is not None and platform.moving:
+        return camera_moved(result, history, after, blocked=True)
+    return result, after
 
 
 @dataclass(frozen=True, slots=True)
@@ -645,16 +667,37 @@ def with_motion(
         motion_hz=check.hz,
         motion_explained=check.explained,
     )
+    result = dataclasses.replace(result, **fields)
     if not check.moving:
-        return dataclasses.replace(result, **fields), after
-    blocked = motion_gate(check, cfg) is not None
+        return result, after
+    return camera_moved(result, before, after, motion_gate(check, cfg) is not None)
+
+
+def with_platform(result: WindowResult, check: PlatformCheck) -> WindowResult:
+    """The window with the robot's own motion (``rrmon.platform_motion``): its fields,
+    and ``camera_moving`` false where nothing else measured it and the robot held still
+    (``camera_moved`` applies a moving one)."""
+    return dataclasses.replace(
+        result,
+        camera_moving=result.camera_moving or check.moving,
+        platform_angular_rate_dps=check.angular_rate_dps,
+        platform_speed_mps=check.speed_mps,
+        platform_motion_px=check.motion_px,
+    )
+
+
+def camera_moved(
+    result: WindowResult, before: WindowHistory, after: WindowHistory, blocked: bool
+) -> tuple[WindowResult, WindowHistory]:
+    """A window the camera moved in, and the next history (see ``with_motion``); one that
+    is ``blocked`` gives no rate, and its reason is ``camera_motion``."""
     reason = result.reason
     if blocked or reason in _BREATHING_REASONS:
         reason = Reason.CAMERA_MOTION
     accepted = result.accepted and not blocked
     moved = dataclasses.replace(
         result,
-        **fields,
+        camera_moving=True,
         accepted=accepted,
         rr_bpm=result.rr_bpm if accepted else None,
         harmonic_correction=result.harmonic_correction if accepted else "",

@@ -97,6 +97,12 @@ def analyze_command(
     heading: float = typer.Option(
         None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
     ),
+    imu_topic: str = typer.Option(
+        None, "--imu-topic", help="Bag or ros2: input: the robot's sensor_msgs/Imu topic."
+    ),
+    odom_topic: str = typer.Option(
+        None, "--odom-topic", help="Bag or ros2: input: the robot's nav_msgs/Odometry topic."
+    ),
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -128,7 +134,8 @@ def analyze_command(
     where = parse_location(location) if location is not None else None
     geo = None
     geo_options = (fix_topic, camera_info_topic, heading)
-    if any(v is not None for v in geo_options):
+    platform_topics = imu_topic is not None or odom_topic is not None
+    if fix_topic is not None or heading is not None or (camera_info_topic and not platform_topics):
         if any(v is None for v in geo_options):
             raise UsageError("--fix-topic, --camera-info-topic and --heading go together")
         if casualty_report is None or where is not None:
@@ -142,6 +149,12 @@ def analyze_command(
 
         bag = split_bag_topic(video)[0]
         geo = read_geo(bag, fix_topic, camera_info_topic)  # a wrong topic fails before the run
+    live = None
+    if platform_topics:
+        from rrmon.sources.platform import open_platform
+
+        inputs = list(req.inputs.values())
+        req.platform, live = open_platform(inputs, imu_topic, odom_topic, camera_info_topic)
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
         streamed=frozenset({"--json"}),
@@ -159,6 +172,11 @@ def analyze_command(
         raise Interrupted(
             f"interrupted; nothing written{kept_telemetry(telemetry, started)}"
         ) from None
+    finally:
+        if live is not None:
+            live.close()
+    if live is not None:
+        report["warnings"] += live.warnings
     csv = attach_telemetry(report, tel)
     print_summary(report)  # the result first: it is shown even if it cannot be written
     try:

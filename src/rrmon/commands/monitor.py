@@ -163,6 +163,12 @@ def monitor_command(
     heading: float = typer.Option(
         None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
     ),
+    imu_topic: str = typer.Option(
+        None, "--imu-topic", help="Bag or ros2: input: the robot's sensor_msgs/Imu topic."
+    ),
+    odom_topic: str = typer.Option(
+        None, "--odom-topic", help="Bag or ros2: input: the robot's nav_msgs/Odometry topic."
+    ),
     board: str = typer.Option(
         None,
         "--board",
@@ -227,7 +233,8 @@ def monitor_command(
     where = parse_location(location) if location is not None else None
     delivery = _delivery_options(report_url, report_token_file, report_outbox)
     geo = None
-    if any(v is not None for v in (fix_topic, camera_info_topic, heading)):
+    platform_topics = imu_topic is not None or odom_topic is not None
+    if fix_topic is not None or heading is not None or (camera_info_topic and not platform_topics):
         if casualty_reports is None and delivery is None:
             raise UsageError("--fix-topic places casualties for --casualty-reports or --report-url")
         geo = _geo(source, fix_topic, camera_info_topic, heading, where)
@@ -271,6 +278,14 @@ def monitor_command(
                 stack.callback(jsonl_sink.close)  # closing twice (below) is harmless
                 sinks.append(jsonl_sink)
             sources = open_inputs(req.inputs, req.source_options, stack, ros2_options)
+            feed = live = None
+            if platform_topics:
+                from rrmon.sources.platform import open_platform
+
+                inputs = list(req.inputs.values())
+                feed, live = open_platform(inputs, imu_topic, odom_topic, camera_info_topic)
+                if live is not None:
+                    stack.callback(live.close)
             choice = choose_modality(sources, modality, profile)
             merged = MultiSource(sources)
             stack.callback(merged.close)
@@ -341,7 +356,7 @@ def monitor_command(
                 switcher = ModalitySwitcher(profile, sources.keys(), choice.modality)
             monitor = Monitor(
                 profile,
-                lambda m: build_engine(profile, m, req.roi, timer),
+                lambda m: build_engine(profile, m, req.roi, timer, platform=feed),
                 choice.modality,
                 choice.reason,
                 sinks,
@@ -352,6 +367,7 @@ def monitor_command(
             tel = stack.enter_context(telemetry_context(telemetry, telemetry_interval, timer))
             ended = run_monitor(stream, monitor)  # Ctrl-C from here on ends the session
             warnings = [w for s in sources.values() for w in s.warnings]
+            warnings += live.warnings if live is not None else []
     except KeyboardInterrupt:  # before the session started (opening a slow stream …)
         raise Interrupted(
             f"interrupted; nothing written{kept_telemetry(telemetry, started)}"

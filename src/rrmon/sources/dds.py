@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Callable
 from functools import cache
 from typing import Any
 
@@ -134,6 +135,26 @@ def discover_type(dp: Any, ros_topic: str, timeout_s: float) -> tuple[str | None
     return seen.get(ros_topic), seen
 
 
+def take_until(reader: Any, stop: threading.Event, offer: Callable[[Any], None]) -> None:
+    """Hand each valid sample of ``reader`` to ``offer`` as it arrives, until ``stop``."""
+    from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+    from cyclonedds.util import duration
+
+    waitset = WaitSet(reader.participant)
+    condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
+    waitset.attach(condition)
+    tick = duration(milliseconds=100)
+    try:
+        while not stop.is_set():
+            waitset.wait(tick)
+            for sample in reader.take(N=64):
+                info = getattr(sample, "sample_info", None)
+                if info is not None and info.valid_data:
+                    offer(sample)
+    finally:
+        waitset.detach(condition)
+
+
 class DdsSource(TopicSource):
     """A live ROS 2 image topic over DDS; iterate to get ``Frame`` objects."""
 
@@ -172,24 +193,10 @@ class DdsSource(TopicSource):
 
     def _receive(self, reader: Any) -> None:
         """Take samples as they arrive until closed (the reader dies with this frame)."""
-        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
-        from cyclonedds.util import duration
-
-        waitset = WaitSet(reader.participant)
-        condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
-        waitset.attach(condition)
-        tick = duration(milliseconds=100)
         try:
-            while not self._stop.is_set():
-                waitset.wait(tick)
-                for sample in reader.take(N=64):
-                    info = getattr(sample, "sample_info", None)
-                    if info is not None and info.valid_data:
-                        self._offer(sample)
+            take_until(reader, self._stop, self._offer)
         except Exception as exc:  # a sample that does not decode: the consumer raises it
             self._fail(exc)
-        finally:
-            waitset.detach(condition)
 
     def _shutdown(self) -> None:
         self._stop.set()

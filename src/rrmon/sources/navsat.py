@@ -9,9 +9,11 @@ NavSatFix has no heading; the compass bearing of the camera's axis is given apar
 from __future__ import annotations
 
 import bisect
+from collections.abc import Iterable
 from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import Stores, get_typestore
@@ -52,22 +54,36 @@ def _stamp(msg: object) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def read_geo(bag: str | Path, fix_topic: str, info_topic: str) -> Geo:
-    """The fixes of ``fix_topic`` and the first intrinsics of ``info_topic`` in ``bag``."""
+def open_bag(bag: str | Path, wanted: Iterable[tuple[str, str, str]]) -> AnyReader:
+    """``bag`` open for reading, with each ``(topic, message type, option)`` of ``wanted``
+    checked to be a topic of that type in it (an ``InputError`` naming the option)."""
     reader = AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     try:
         reader.open()
     except (AnyReaderError, OSError, ValueError, KeyError) as exc:
         raise InputError(f"{bag}: not a readable ROS bag ({exc})") from None
-    with closing(reader):
-        types = {c.topic: c.msgtype for c in reader.connections}
-        for topic, want, option in (
-            (fix_topic, NAVSATFIX, "--fix-topic"),
-            (info_topic, CAMERA_INFO, "--camera-info-topic"),
-        ):
-            if types.get(topic) != want:
-                have = ", ".join(sorted(t for t, m in types.items() if m == want)) or "none"
-                raise InputError(f"{option} {topic}: not a {want} topic of {bag} (it has {have})")
+    types = {c.topic: c.msgtype for c in reader.connections}
+    for topic, want, option in wanted:
+        if types.get(topic) != want:
+            reader.close()
+            have = ", ".join(sorted(t for t, m in types.items() if m == want)) or "none"
+            raise InputError(f"{option} {topic}: not a {want} topic of {bag} (it has {have})")
+    return reader
+
+
+def camera_intrinsics(msg: Any) -> tuple[float, float, float, float] | None:
+    """A CameraInfo's ``(fx, fy, cx, cy)``, or None where its ``K`` is not set."""
+    k = msg.k
+    return (float(k[0]), float(k[4]), float(k[2]), float(k[5])) if k[0] > 0 else None
+
+
+def read_geo(bag: str | Path, fix_topic: str, info_topic: str) -> Geo:
+    """The fixes of ``fix_topic`` and the first intrinsics of ``info_topic`` in ``bag``."""
+    wanted = (
+        (fix_topic, NAVSATFIX, "--fix-topic"),
+        (info_topic, CAMERA_INFO, "--camera-info-topic"),
+    )
+    with closing(open_bag(bag, wanted)) as reader:
         fixes: list[tuple[float, Location]] = []
         intrinsics = None
         conns = [c for c in reader.connections if c.topic in (fix_topic, info_topic)]
@@ -75,9 +91,8 @@ def read_geo(bag: str | Path, fix_topic: str, info_topic: str) -> Geo:
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == fix_topic and msg.status.status >= 0:
                 fixes.append((_stamp(msg), Location(msg.latitude, msg.longitude, msg.altitude)))
-            elif conn.topic == info_topic and intrinsics is None and msg.k[0] > 0:
-                k = msg.k
-                intrinsics = (float(k[0]), float(k[4]), float(k[2]), float(k[5]))
+            elif conn.topic == info_topic and intrinsics is None:
+                intrinsics = camera_intrinsics(msg)
     if intrinsics is None:
         raise InputError(f"--camera-info-topic {info_topic}: no CameraInfo with a K in {bag}")
     return Geo(tuple(sorted(fixes, key=lambda f: f[0])), intrinsics)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl._machinery import BytesMachine, PlainCdrV2SequenceOfPrimitiveMachine
-from cyclonedds.idl.types import float32, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32
 
 ROS_TOPIC_PREFIX = "rt"
 
@@ -98,6 +98,89 @@ class String_(IdlStruct, typename="std_msgs.msg.dds_.String_"):
     data: str
 
 
+@dataclass
+class Vector3_(IdlStruct, typename="geometry_msgs.msg.dds_.Vector3_"):
+    """``geometry_msgs/msg/Vector3``."""
+
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Point_(IdlStruct, typename="geometry_msgs.msg.dds_.Point_"):
+    """``geometry_msgs/msg/Point``."""
+
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Quaternion_(IdlStruct, typename="geometry_msgs.msg.dds_.Quaternion_"):
+    """``geometry_msgs/msg/Quaternion``."""
+
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Imu_(IdlStruct, typename="sensor_msgs.msg.dds_.Imu_"):
+    """``sensor_msgs/msg/Imu``."""
+
+    header: Header_
+    orientation: Quaternion_
+    orientation_covariance: array[float64, 9]
+    angular_velocity: Vector3_
+    angular_velocity_covariance: array[float64, 9]
+    linear_acceleration: Vector3_
+    linear_acceleration_covariance: array[float64, 9]
+
+
+@dataclass
+class Pose_(IdlStruct, typename="geometry_msgs.msg.dds_.Pose_"):
+    """``geometry_msgs/msg/Pose``."""
+
+    position: Point_
+    orientation: Quaternion_
+
+
+@dataclass
+class PoseWithCovariance_(IdlStruct, typename="geometry_msgs.msg.dds_.PoseWithCovariance_"):
+    """``geometry_msgs/msg/PoseWithCovariance``."""
+
+    pose: Pose_
+    covariance: array[float64, 36]
+
+
+@dataclass
+class Twist_(IdlStruct, typename="geometry_msgs.msg.dds_.Twist_"):
+    """``geometry_msgs/msg/Twist``."""
+
+    linear: Vector3_
+    angular: Vector3_
+
+
+@dataclass
+class TwistWithCovariance_(IdlStruct, typename="geometry_msgs.msg.dds_.TwistWithCovariance_"):
+    """``geometry_msgs/msg/TwistWithCovariance``."""
+
+    twist: Twist_
+    covariance: array[float64, 36]
+
+
+@dataclass
+class Odometry_(IdlStruct, typename="nav_msgs.msg.dds_.Odometry_"):
+    """``nav_msgs/msg/Odometry``."""
+
+    header: Header_
+    child_frame_id: str
+    pose: PoseWithCovariance_
+    twist: TwistWithCovariance_
+
+
 def _octets(cls: type, field: str = "data") -> None:
     """Carry ``sequence<uint8>`` ``field`` as ``bytes``: the same bytes on the wire."""
     idl = cls.__idl__  # type: ignore[attr-defined]
@@ -117,6 +200,15 @@ MESSAGE_TYPES: dict[str, type[IdlStruct]] = {
     "sensor_msgs/msg/CompressedImage": CompressedImage_,
     "std_msgs/msg/Float32": Float32_,
     "std_msgs/msg/String": String_,
+    "geometry_msgs/msg/Vector3": Vector3_,
+    "geometry_msgs/msg/Point": Point_,
+    "geometry_msgs/msg/Quaternion": Quaternion_,
+    "sensor_msgs/msg/Imu": Imu_,
+    "geometry_msgs/msg/Pose": Pose_,
+    "geometry_msgs/msg/PoseWithCovariance": PoseWithCovariance_,
+    "geometry_msgs/msg/Twist": Twist_,
+    "geometry_msgs/msg/TwistWithCovariance": TwistWithCovariance_,
+    "nav_msgs/msg/Odometry": Odometry_,
 }
 
 
