@@ -47,7 +47,7 @@ class Request:
     device: str | None = None
     roi: FixedRoi | None = None
     source_options: dict[str, Any] = field(default_factory=dict)
-    platform: PlatformFeed | None = None  # the robot's IMU / odometry (rrmon.platform_motion)
+    platform_motion: PlatformFeed | None = None  # the robot's IMU / odometry samples
 
 
 @dataclass
@@ -102,20 +102,20 @@ def build_engine(
     roi: FixedRoi | None,
     timer: StageTimer | None = None,
     pose: PoseEstimator | None = None,
-    platform: PlatformFeed | None = None,
+    platform_motion: PlatformFeed | None = None,
 ) -> Engine:
-    """An engine for one camera: ``pose`` or the profile's, or a fixed ROI; ``platform``
-    the robot's own motion where it publishes it."""
+    """An engine for one camera: ``pose`` or the profile's, or a fixed ROI;
+    ``platform_motion`` the robot's own motion where it publishes it."""
     if roi is not None:
         return Engine(
             profile,
             modality,
             fixed_roi=partial(fixed_roi_box, roi, min_px=profile.signal.grid_size),
             timer=timer,
-            platform=platform,
+            platform_motion=platform_motion,
         )
     pose = pose or load_pose(profile.pose)
-    return Engine(profile, modality, pose=pose, timer=timer, platform=platform)
+    return Engine(profile, modality, pose=pose, timer=timer, platform_motion=platform_motion)
 
 
 def analyze(
@@ -138,7 +138,12 @@ def analyze(
         choice = choose_modality(sources, req.modality, profile)
         source = sources[choice.modality]
         engine = build_engine(
-            profile, choice.modality, req.roi, timer, pose=warming, platform=req.platform
+            profile,
+            choice.modality,
+            req.roi,
+            timer,
+            pose=warming,
+            platform_motion=req.platform_motion,
         )
         if on_start:
             on_start(source)

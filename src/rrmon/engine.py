@@ -12,7 +12,7 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
 3. every ``step_s``: ``rrmon.window.analyse_window`` judges the last ``window_s`` seconds
    (with ``history_s`` before them), given the rates of the last accepted windows and
    the camera's motion at the chest over them, and the robot's own motion over the
-   window where it publishes it (``platform``: IMU, odometry; ``rrmon.platform_motion``).
+   window where it publishes it (``platform_motion``: IMU, odometry; ``rrmon.platform_motion``).
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
@@ -169,10 +169,12 @@ class Engine:
         pose: PoseEstimator | None = None,
         fixed_roi: Box | Callable[[tuple[int, int]], Box] | None = None,
         timer: StageTimer | None = None,
-        platform: PlatformFeed | None = None,
+        platform_motion: PlatformFeed | None = None,
     ) -> None:
         self.profile = profile
-        self.platform = platform  # the robot's IMU / odometry samples, on the source's clock
+        self.platform_motion = (
+            platform_motion  # the robot's IMU / odometry samples, on the source's clock
+        )
         self.modality = modality
         self.method = WindowMethod.from_profile(profile, modality)
         self.channel = channel_for(modality)
@@ -474,15 +476,16 @@ class Engine:
     def _platform_check(self, subject: Subject, start: float, end: float) -> PlatformCheck | None:
         """The robot's own motion over ``[start, end]`` (``rrmon.platform_motion``) at
         ``subject``'s chest, or None without samples covering it."""
-        if self.platform is None or self.shape is None:
+        feed = self.platform_motion
+        if feed is None or self.shape is None:
             return None
         width, e = self.shape[1], self.profile.ego
         a, b = self.clock.source_time(start), self.clock.source_time(end)
         return platform_check(
-            self.platform.samples(a, b),
+            feed.samples(a, b),
             a,
             b,
-            focal_px=self.platform.focal_px(width, e.hfov_deg),
+            focal_px=feed.focal_px(width, e.hfov_deg),
             threshold_px=e.moving_fraction * width,
             max_gap_s=self.profile.window.max_gap_s,
             px_per_m=subject.px_per_m,

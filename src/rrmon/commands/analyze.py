@@ -154,7 +154,7 @@ def analyze_command(
         from rrmon.sources.platform import open_platform
 
         inputs = list(req.inputs.values())
-        req.platform, live = open_platform(inputs, imu_topic, odom_topic, camera_info_topic)
+        req.platform_motion, live = open_platform(inputs, imu_topic, odom_topic, camera_info_topic)
     outputs = Outputs(
         files={"--json": json_path, "--telemetry": telemetry, "--casualty-report": casualty_report},
         streamed=frozenset({"--json"}),

@@ -356,7 +356,7 @@ def monitor_command(
                 switcher = ModalitySwitcher(profile, sources.keys(), choice.modality)
             monitor = Monitor(
                 profile,
-                lambda m: build_engine(profile, m, req.roi, timer, platform=feed),
+                lambda m: build_engine(profile, m, req.roi, timer, platform_motion=feed),
                 choice.modality,
                 choice.reason,
                 sinks,
