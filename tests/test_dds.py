@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from dds_peer import loopback_env
 from test_live_data import ROI, breathing_frames, write_bag
@@ -221,6 +222,50 @@ def test_dds_publisher_sends_rate_status_and_events(dds_env: dict[str, str]) -> 
         "switch",
     ]
     assert [json.loads(s)["event"] for s in take("events")] == ["source_lost"]
+
+
+def test_dds_platform_reads_the_robots_imu_and_odometry(dds_env: dict[str, str]) -> None:
+    """``--imu-topic`` / ``--odom-topic`` beside a ``ros2:`` camera: the samples arrive
+    in the feed the engine reads, timed by their stamps (issue 22)."""
+    from test_ros2_types import _dds_imu, _dds_odometry
+
+    from rrmon.platform_motion import platform_check
+    from rrmon.sources.platform import open_platform
+    from rrmon.sources.ros2_types import Imu_, Odometry_, header
+
+    imu_w, odom_w = _writer("/robot/imu", Imu_), _writer("/robot/odom", Odometry_)
+    feed, live = open_platform(["ros2:/cam"], "/robot/imu", "/robot/odom")
+    assert live is not None
+    try:
+        for w in (imu_w, odom_w):
+            _wait_for(
+                lambda w=w: w.get_publication_matched_status().current_count == 1, 60, "match"
+            )
+        imu, odom = _dds_imu(), _dds_odometry()  # ω = (0.5, -0.25, 1.5) rad/s, v = 0.8 m/s
+        for k in range(50):
+            imu.header = header(500.0 + 0.01 * k, "imu")
+            imu_w.write(imu)  # type: ignore[attr-defined]
+            if k % 5 == 0:
+                odom.header = header(500.0 + 0.01 * k, "odom")
+                odom_w.write(odom)  # type: ignore[attr-defined]
+
+        def arrived() -> bool:
+            s = feed.samples(0.0, 1e9)
+            return s.t_rate.size == 50 and s.t_velocity.size == 10
+
+        _wait_for(arrived, 30, "the IMU and odometry samples")
+    finally:
+        live.close()
+    s = feed.samples(500.0, 500.49)
+    assert s.t_rate == pytest.approx(500.0 + 0.01 * np.arange(50))
+    assert np.all(s.rate == [0.5, -0.25, 1.5]) and np.all(s.velocity == [0.8, 0.0, 0.0])
+    c = platform_check(s, 500.0, 500.49, focal_px=500.0, threshold_px=0.32, max_gap_s=1.0)
+    assert c is not None and c.moving and c.speed_mps == pytest.approx(0.8)
+    assert c.angular_rate_dps == pytest.approx(math.degrees(math.sqrt(0.25 + 0.0625 + 2.25)))
+    assert live.warnings == []
+    with pytest.raises(InputError, match=r"/robot/odom: not a sensor_msgs/msg/Imu topic.*"
+                       r"carries nav_msgs/msg/Odometry.*present: /robot/imu"):  # fmt: skip
+        open_platform(["ros2:/cam"], "/robot/odom", None)
 
 
 def test_transport_choice(monkeypatch: pytest.MonkeyPatch) -> None:

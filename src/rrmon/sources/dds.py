@@ -74,20 +74,21 @@ def participant(domain: int) -> Any:
     return DomainParticipant(domain)
 
 
-def reader_qos(qos: str = SENSOR_DATA) -> Any:
-    """Sensor-data (best effort, keep last 5) or reliable (keep last 10) subscription QoS."""
+def reader_qos(qos: str = SENSOR_DATA, depth: int | None = None) -> Any:
+    """Sensor-data (best effort, keep last 5) or reliable (keep last 10) subscription QoS,
+    or either keeping the last ``depth``."""
     from cyclonedds.qos import Policy, Qos
     from cyclonedds.util import duration
 
     if qos == SENSOR_DATA:
         return Qos(
             Policy.Reliability.BestEffort,
-            Policy.History.KeepLast(SENSOR_DEPTH),
+            Policy.History.KeepLast(depth or SENSOR_DEPTH),
             Policy.Durability.Volatile,
         )
     return Qos(
         Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.History.KeepLast(RELIABLE_DEPTH),
+        Policy.History.KeepLast(depth or RELIABLE_DEPTH),
         Policy.Durability.Volatile,
     )
 

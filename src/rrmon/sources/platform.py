@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 IMU = "sensor_msgs/msg/Imu"
 ODOMETRY = "nav_msgs/msg/Odometry"
+HISTORY = 256  # samples a live reader holds: an IMU's bursts (sensor-data QoS keeps 5)
 
 
 def _xyz(v: Any) -> tuple[float, float, float]:
@@ -101,7 +102,8 @@ class DdsPlatform:
         self.warnings: list[str] = []
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        dp = participant(domain_id())
+        domain = domain_id()
+        dp = participant(domain)
         readers = []
         for topic, kind, option in _topics(imu_topic, odom_topic):
             if not topic.startswith("/"):
@@ -110,11 +112,12 @@ class DdsPlatform:
             if found != kind:
                 have = ", ".join(sorted(t for t, m in seen.items() if m == kind)) or "none"
                 why = f"it carries {found}" if found else f"no publisher within {DISCOVER_S:g} s"
-                raise InputError(f"{option} {topic}: not a {kind} topic ({why}; it has {have})")
-            qos = reader_qos()
-            readers.append(
-                (DataReader(dp, Topic(dp, dds_topic(topic), MESSAGE_TYPES[kind]), qos=qos), kind)
-            )
+                raise InputError(
+                    f"{option} {topic}: not a {kind} topic on ROS_DOMAIN_ID {domain} ({why}); "
+                    f"{kind} topics present: {have}"
+                )
+            dds = Topic(dp, dds_topic(topic), MESSAGE_TYPES[kind])
+            readers.append((DataReader(dp, dds, qos=reader_qos(depth=HISTORY)), kind))
         for reader, kind in readers:
             thread = threading.Thread(
                 target=self._receive, args=(reader, kind, imu_topic is None), daemon=True
