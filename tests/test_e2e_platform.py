@@ -112,10 +112,14 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     return bag, roi
 
 
-def _windows(tmp_path: Path, bag: Path, roi: str, *extra: str) -> list[dict]:
+def _report(tmp_path: Path, bag: Path, roi: str, *extra: str) -> dict:
     out = tmp_path / f"r{len(extra)}.json"
     _cli("analyze", str(bag), "--topic", "/cam", "--roi", roi, "--json", str(out), "-q", *extra)
-    return json.loads(out.read_text())["windows"]
+    return json.loads(out.read_text())
+
+
+def _windows(tmp_path: Path, bag: Path, roi: str, *extra: str) -> list[dict]:
+    return _report(tmp_path, bag, roi, *extra)["windows"]
 
 
 def _holds_motion(w: dict) -> bool:
@@ -125,7 +129,9 @@ def _holds_motion(w: dict) -> bool:
 def test_bag_imu_and_odometry_gate_the_windows_they_say_moved(tmp_path, recording):
     bag, roi = recording
     plain = _windows(tmp_path, bag, roi)
-    both = _windows(tmp_path, bag, roi, "--imu-topic", "/imu", "--odom-topic", "/odom")
+    report = _report(tmp_path, bag, roi, "--imu-topic", "/imu", "--odom-topic", "/odom")
+    assert not any("IMU" in w for w in report["warnings"])  # every window covered
+    both = report["windows"]
     # first kept frame at 3 s: windows end at 18 … 43 s; 24–26 s lies in three of them
     assert [w["end_s"] for w in both] == [18.0, 23.0, 28.0, 33.0, 38.0, 43.0]
     assert [_holds_motion(w) for w in both] == [False, False, True, True, True, False]

@@ -165,3 +165,29 @@ def test_the_imu_adds_moving_to_the_image_estimate_and_never_removes_it():
     shaking = summary(t, np.column_stack([np.sin(2 * np.pi * 2 * t), np.zeros(t.size)]))
     w, _ = _window(STILL, motion=shaking)  # the IMU saw none, the image did
     assert w.camera_moving and w.motion_rms_px > 0.5 and w.platform_motion_px == 0.05
+
+
+@pytest.mark.parametrize("offset_s", [0.0, 3600.0])
+def test_engine_reads_the_feed_on_the_cameras_clock(offset_s):
+    """Frames stamped from 1000 s, IMU samples from 1000 s (covered) or an hour later
+    (another clock: not used, and a warning says so)."""
+    from test_live_data import breathing_frames
+
+    from rrmon.config import Modality, load_profile
+    from rrmon.engine import Engine, run
+    from rrmon.frames import ArrayFrame
+
+    feed = PlatformFeed(keep_s=math.inf)
+    for k in range(2500):
+        feed.add_rate(1000.0 + offset_s + 0.01 * k, (0.0, 0.01 * math.cos(0.5 * k), 0.0))
+    engine = Engine(load_profile(), Modality.RGB, fixed_roi=(20, 20, 108, 76), platform_motion=feed)
+    frames = (ArrayFrame(1000.0 + t, img) for t, img in breathing_frames(24.0))
+    windows = run(frames, engine).windows
+    assert [w.end_s for w in windows] == [18.0, 23.0]
+    if offset_s == 0.0:
+        assert all(w.camera_moving is False and w.accepted for w in windows)
+        assert all(w.platform_angular_rate_dps == pytest.approx(0.405, abs=0.01) for w in windows)
+        assert not any("IMU" in m for m in engine.warnings)
+    else:
+        assert all(w.camera_moving is None and w.platform_motion_px is None for w in windows)
+        assert any("IMU/odometry samples do not cover" in m for m in engine.warnings)

@@ -481,7 +481,7 @@ class Engine:
             return None
         width, e = self.shape[1], self.profile.ego
         a, b = self.clock.source_time(start), self.clock.source_time(end)
-        return platform_check(
+        check = platform_check(
             feed.samples(a, b),
             a,
             b,
@@ -490,6 +490,12 @@ class Engine:
             max_gap_s=self.profile.window.max_gap_s,
             px_per_m=subject.px_per_m,
         )
+        if check is None:
+            self._warn(
+                "the robot's IMU/odometry samples do not cover some windows (their stamps "
+                "must be on the camera's clock); those are judged by the image alone"
+            )
+        return check
 
 
 def run(
