@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rrmon.egomotion import EgoTracker, decompose, scene_mask, similarity_matrix, trackable
+from rrmon.egomotion import EgoTracker, decompose, similarity_matrix, trackable
 from rrmon.frames import ArrayFrame
 
 W, H = 640, 360

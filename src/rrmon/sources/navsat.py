@@ -16,6 +16,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Iterable
 from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,22 +82,30 @@ def camera_intrinsics(msg: Any) -> tuple[float, float, float, float] | None:
     return (k[0], k[4], k[2], k[5])
 
 
-def read_geo(bag: str | Path, fix_topic: str, info_topic: str) -> Geo:
-    """The fixes of ``fix_topic`` and the first intrinsics of ``info_topic`` in ``bag``."""
+def open_bag(bag: str | Path, wanted: Iterable[tuple[str, str, str]]) -> AnyReader:
+    """``bag`` open for reading, with each ``(topic, message type, option)`` of ``wanted``
+    checked to be a topic of that type in it (an ``InputError`` naming the option)."""
     reader = AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     try:
         reader.open()
     except (AnyReaderError, OSError, ValueError, KeyError) as exc:
         raise InputError(f"{bag}: not a readable ROS bag ({exc})") from None
-    with closing(reader):
-        types = {c.topic: c.msgtype for c in reader.connections}
-        for topic, want, option in (
-            (fix_topic, NAVSATFIX, "--fix-topic"),
-            (info_topic, CAMERA_INFO, "--camera-info-topic"),
-        ):
-            if types.get(topic) != want:
-                have = ", ".join(sorted(t for t, m in types.items() if m == want)) or "none"
-                raise InputError(f"{option} {topic}: not a {want} topic of {bag} (it has {have})")
+    types = {c.topic: c.msgtype for c in reader.connections}
+    for topic, want, option in wanted:
+        if types.get(topic) != want:
+            reader.close()
+            have = ", ".join(sorted(t for t, m in types.items() if m == want)) or "none"
+            raise InputError(f"{option} {topic}: not a {want} topic of {bag} (it has {have})")
+    return reader
+
+
+def read_geo(bag: str | Path, fix_topic: str, info_topic: str) -> Geo:
+    """The fixes of ``fix_topic`` and the first intrinsics of ``info_topic`` in ``bag``."""
+    wanted = (
+        (fix_topic, NAVSATFIX, "--fix-topic"),
+        (info_topic, CAMERA_INFO, "--camera-info-topic"),
+    )
+    with closing(open_bag(bag, wanted)) as reader:
         fixes: list[tuple[float, Location]] = []
         intrinsics = None
         conns = [c for c in reader.connections if c.topic in (fix_topic, info_topic)]
