@@ -291,6 +291,13 @@ def window_scores(rows: list[dict], name: str, sel: Callable[[dict], bool]) -> d
         "hold_major": [not w["accepted"] for w in wins if w["hold_share"] > 0.5],
         "hold_whole": [not w["accepted"] for w in wins if w["hold_share"] >= 1.0],
         "normal": [w["accepted"] for w in wins if w["phase"] == "normal"],
+        # accepted *and* right: a window dropped for a wrong rate is no loss
+        "normal_right": [
+            w["accepted"] and w["true_bpm"] is not None and abs(w["rr_bpm"] - w["true_bpm"]) <= 2
+            for w in wins
+            if w["phase"] == "normal"
+        ],
+        "wrong": sum(abs(w["rr_bpm"] - w["true_bpm"]) > 2.0 for w in acc),
         "deep": [w["accepted"] for w in wins if w["phase"] == "deep"],
         "valid": [r["results"][name]["valid_window_fraction"] for r in rows if sel(r)],
     }
