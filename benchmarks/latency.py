@@ -37,9 +37,9 @@ import numpy as np
 
 from rrmon.analysis import build_engine
 from rrmon.config import Modality, load_profile
-from rrmon.live import Monitor, paced
+from rrmon.live import Monitor
 from rrmon.sources.file import FileSource
-from rrmon.sources.multi import MultiSource
+from rrmon.sources.multi import MultiSource, paced
 
 RR_BPM = 15.0
 

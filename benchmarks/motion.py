@@ -18,8 +18,8 @@ over the window), the rejected ones by reason, the windows more than half inside
 and how many of them were rejected, the final RR and its error; for the approach, the
 first window that starts after the robot stopped and the first accepted one.
 
-Cost: the ego-motion stage's time per frame on 1080p frames of a SPOT trot, against
-the whole analysis of the same video (``report.timing``), and ``EgoTracker.step`` timed
+Cost: ``rrmon analyze`` of a 1080p30 SPOT trot with ego-motion against the same without
+it (the baseline, measured in the same run, alternating), and ``EgoTracker.step`` timed
 alone on the decoded frames. Videos are cached in ``benchmarks/.cache/motion``.
 Numbers are measured, never edited.
 """
@@ -35,6 +35,8 @@ import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from rrmon.analysis import Request, analyze
 from rrmon.config import Modality
@@ -163,16 +165,24 @@ def score(case: Case, path: Path, doc: dict) -> dict:
     return out
 
 
-def cost(seconds: float) -> dict:
-    """Ego-motion at 1080p: its share of the whole analysis and its time per frame."""
+def cost(seconds: float, repeats: int = 3) -> dict:
+    """Ego-motion at 1080p: the whole ``analyze`` with it against without it (the
+    baseline, measured in the same run, alternating, median of ``repeats``), its stage
+    time, and ``EgoTracker.step`` alone per frame."""
     path = CACHE / "cost_trot_1080p.mp4"
     if not path.exists():
         simulate(Scenario(duration_s=seconds, distance_m=3.0, breathing="steady:14",
                           robot=RobotMotion("trot")), path)  # fmt: skip
-    t0 = time.perf_counter()
-    report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot"))
-    wall = time.perf_counter() - t0
-    timing = report["timing"]
+    walls: dict[bool, list[float]] = {True: [], False: []}
+    timing: dict = {}
+    for _ in range(repeats):
+        for on in (False, True):
+            t0 = time.perf_counter()
+            report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot",
+                                        overrides={"ego": {"enabled": on}}))  # fmt: skip
+            walls[on].append(time.perf_counter() - t0)
+            if on:
+                timing = report["timing"]
     tracker = EgoTracker()
     spent, n = 0.0, 0
     for f in FileSource(path):
@@ -182,7 +192,8 @@ def cost(seconds: float) -> dict:
     per_frame = spent / max(n, 1)
     return {
         "frames": n,
-        "wall_s": wall,
+        "wall_on_s": float(np.median(walls[True])),
+        "wall_off_s": float(np.median(walls[False])),
         "ego_s": timing.get("egomotion_s", 0.0),
         "timing": timing,
         "step_ms": 1e3 * per_frame,
@@ -263,14 +274,15 @@ def main() -> None:
             )
     if not args.quick:
         c = cost(args.cost_seconds)
-        rest = c["wall_s"] - c["ego_s"]
         lines += [
             "",
             "## Cost at 1080p30 (SPOT RGB, trotting)",
             "",
-            f"`rrmon analyze` of {args.cost_seconds:g} s of simulated 1920×1080 at 30 fps: "
-            f"{c['wall_s']:.1f} s wall, of which ego-motion {c['ego_s']:.2f} s "
-            f"(+{100 * c['ego_s'] / max(rest, 1e-9):.0f} % on the rest); stages "
+            f"`rrmon analyze` of {args.cost_seconds:g} s of simulated 1920×1080 at 30 fps, "
+            f"median of 3 alternating runs: {c['wall_on_s']:.2f} s with ego-motion, "
+            f"{c['wall_off_s']:.2f} s without (`ego.enabled: false`, the baseline of this "
+            f"run): **×{c['wall_on_s'] / c['wall_off_s']:.2f}** "
+            f"({100 * (c['wall_on_s'] / c['wall_off_s'] - 1):+.0f} %). Stages with it: "
             + ", ".join(f"{k} {v:.2f}" for k, v in c["timing"].items())
             + f". `EgoTracker.step` alone on decoded 1080p frames: {c['step_ms']:.1f} ms per frame "
             "(a 320-px gray copy of the luma plane; the machine is shared, so times vary).",

@@ -22,7 +22,7 @@ def _video(tmp_path, name: str, **kw):
     return path, simulate(sc, path)
 
 
-EGO = {"ego": {"enabled": True}}  # opt-in until it holds on noisy scenes (config.py)
+EGO = {"ego": {"enabled": True}}  # the default, said explicitly
 
 
 def _report(path) -> dict:
@@ -76,8 +76,8 @@ def test_camera_path_truth():
 
 def test_profile_has_the_ego_motion_settings():
     ego = load_profile("spot").ego
-    assert not ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
-    assert load_profile("spot", overrides=EGO).ego.enabled
+    assert ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
+    assert not load_profile("spot", overrides={"ego": {"enabled": False}}).ego.enabled
 
 
 def test_monitor_says_when_the_robot_moves_and_settles(tmp_path):

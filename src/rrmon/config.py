@@ -270,11 +270,7 @@ class EgoMotionConfig(_Strict):
     length of a camera of ``hfov_deg`` (``rrmon.platform_motion``).
     """
 
-    # Off by default until the estimate holds on noisy, dark scenes: on simulated still
-    # NIR at 4 m its key-frame chain drifted by ~15 px rms per window, which flagged a
-    # still camera as moving and cost windows (benchmarks/results/heldout.md). On: the
-    # camera_motion gate and compensation of rrmon.window (docs/motion.md).
-    enabled: bool = Field(default=False, description="measure the camera's motion; false = paper")
+    enabled: bool = Field(default=True, description="measure the camera's motion; false = paper")
     width_px: int = Field(default=320, ge=64, le=1920, description="width of the gray copy")
     max_features: int = Field(default=120, ge=20, le=2000, description="corners tracked")
     mask_margin: float = Field(
