@@ -1,4 +1,5 @@
-"""Casualty reports: the challenge's layout, the schema, --location, and end to end."""
+"""Casualty reports: the challenge's two layouts, their schemas, time_ago, --location,
+the report options, and end to end."""
 
 from __future__ import annotations
 
@@ -14,11 +15,15 @@ import pytest
 from rrmon.casualty import (
     EARTH_RADIUS_M,
     Location,
+    ReportLayout,
     casualty_report,
+    finish_report,
     locate_casualty,
     parse_location,
     report_errors,
+    report_layout,
     reports_from,
+    systems_report,
     validate_report,
 )
 from rrmon.errors import UsageError
@@ -35,7 +40,7 @@ FULL = {
 }
 
 
-def test_a_full_report_fits_the_schema_and_the_scorers_field_names() -> None:
+def test_a_full_scorer_report_fits_its_schema_and_the_scorers_field_names() -> None:
     assert report_errors(FULL) == []
     # the DTC scorer's top-level names (triage_scorer/schemas/schema.json), no others
     scorer = {"observation_start", "observation_end", "assessment_time", "casualty_id"}
@@ -89,14 +94,140 @@ def test_reports_from_an_analysis_report() -> None:
         {"id": 4, "rr_60s_bpm": None, "rr_60s": minute, "respiratory_distress": None},
         {"id": 7, "rr_60s_bpm": 6.0, "rr_60s": minute, "respiratory_distress": True},
     ]
-    out = reports_from({"people": people}, location=Location(1.0, 2.0, 3.0), drone_id=2)
+    scorer = ReportLayout("scorer", system="2")
+    out = reports_from({"people": people}, layout=scorer, location=Location(1.0, 2.0, 3.0))
     assert [r["casualty_id"] for r in out] == [1, 7]  # 4 was not assessed
     assert out[0]["location"] == {"lat": 1.0, "lon": 2.0, "alt": 3.0}
+    assert out[0]["drone_id"] == 2 and out[1]["injuries"] == {"respiratory_distress": True}
     single = {"rr_60s_bpm": 12.0, "rr_60s": minute, "respiratory_distress": False}
     assert [r["casualty_id"] for r in reports_from(single)] == [0]
     assert reports_from({"people": []}) == []
     nobody = {"rr_60s_bpm": None, "rr_60s": None, "respiratory_distress": None}
     assert reports_from(nobody) == []
+
+
+# ----------------------------------------------------------------- the systems layout
+
+SYSTEMS = {
+    "casualty_id": 3,
+    "team": "ARA",
+    "system": "uav-2",
+    "rr": {"value": 14, "time_ago": 12.5},
+    "respiratory_distress": 0,
+    "location": {"latitude": 48.1, "longitude": 11.5, "time_ago": 14.0},
+}
+
+
+def test_a_systems_report_with_every_field_is_the_known_answer() -> None:
+    draft = systems_report(
+        3,
+        rr_bpm=13.5,  # halves round up
+        distress=False,
+        location=Location(48.1, 11.5, 520.0, age_s=1.5),  # fixed 1.5 s before the minute's end
+        assessed_at=1000.0,
+        team="ARA",
+        system="uav-2",
+    )
+    assert draft is not None
+    assert finish_report(draft, now=1012.5) == SYSTEMS
+    assert report_errors(SYSTEMS) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "where"),
+    [
+        ({"rr": {"value": 14.5, "time_ago": 1.0}}, "rr/value"),  # an integer
+        ({"rr": {"value": 14}}, "rr"),  # how long ago it was assessed is part of it
+        ({"rr": {"value": 14, "time_ago": -0.5}}, "rr/time_ago"),
+        ({"respiratory_distress": True}, "respiratory_distress"),  # 0/1, not a boolean
+        ({"respiratory_distress": 2}, "respiratory_distress"),
+        ({"location": {"lat": 48.1, "lon": 11.5, "time_ago": 1.0}}, "location"),
+        ({"location": {"latitude": 91.0, "longitude": 0.0, "time_ago": 1.0}}, "location/latitude"),
+        ({"drone_id": 1}, "(report)"),  # closed: the scorer's fields are not the systems'
+        ({"team": ""}, "team"),
+        ({"casualty_id": -1}, "casualty_id"),
+    ],
+)
+def test_the_systems_schema_rejects_what_the_field_list_does_not_allow(
+    change: dict, where: str
+) -> None:
+    errors = report_errors(SYSTEMS | change)
+    assert errors and errors[0].startswith(where), errors
+    with pytest.raises(AssertionError):
+        validate_report(SYSTEMS | change)
+
+
+def test_a_systems_report_leaves_out_what_was_not_assessed() -> None:
+    r = systems_report(5, rr_bpm=None, distress=True, location=None, assessed_at=40.0)
+    assert r is not None and finish_report(r, now=40.0) == {
+        "casualty_id": 5,
+        "respiratory_distress": 1,
+    }
+    r = systems_report(5, rr_bpm=31.5, distress=None, location=None, assessed_at=40.0)
+    assert r is not None and finish_report(r, now=41.0) == {
+        "casualty_id": 5,
+        "rr": {"value": 32, "time_ago": 1.0},
+    }
+    assert systems_report(5, rr_bpm=None, distress=None, location=None, assessed_at=1.0) is None
+    assert report_errors({"casualty_id": 5}) and report_errors({"rr": SYSTEMS["rr"]})
+
+
+def test_time_ago_is_never_negative_and_grows_as_the_same_report_is_written_later() -> None:
+    draft = systems_report(
+        1, rr_bpm=18.0, distress=False, location=Location(1.0, 2.0, age_s=4.0), assessed_at=1e9
+    )
+    assert draft is not None
+    ages = [finish_report(draft, now=1e9 + dt) for dt in (-2.0, 0.0, 10.0, 70.25)]
+    assert [r["rr"]["time_ago"] for r in ages] == [0.0, 0.0, 10.0, 70.25]
+    assert [r["location"]["time_ago"] for r in ages] == [2.0, 4.0, 14.0, 74.25]
+    assert draft["rr"] == {"value": 18, "assessed_at": 1e9}  # the draft is left as it was
+    # reports_from: the wall clock from the source's clock when it is one, else when made
+    entry = {"rr_60s_bpm": 12.0, "rr_60s": {"t_s": 70.0}, "respiratory_distress": None}
+    (r,) = reports_from(entry, source_t0=1.7e9, now=1.7e9 + 100.0)
+    assert r == {"casualty_id": 0, "rr": {"value": 12, "time_ago": 30.0}}
+    (r,) = reports_from(entry, source_t0=0.0, made_at=500.0, now=508.0)
+    assert r["rr"]["time_ago"] == 8.0
+    # a fixed --location has no age: it is as old as the assessment
+    (r,) = reports_from(entry, location=Location(48.1, 11.5), source_t0=1.7e9, now=1.7e9 + 75)
+    assert r["location"] == {"latitude": 48.1, "longitude": 11.5, "time_ago": 5.0}
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("xml", None, None), "--casualty-format 'xml': expected systems or scorer"),
+        (("scorer", "ARA", None), "--team: the scorer layout has no team field"),
+        (("scorer", None, "uav"), "--system 'uav': the scorer layout's drone_id is a whole"),
+        ((None, " ", None), "--team: expected a name"),
+    ],
+)
+def test_report_options_that_do_not_fit_are_usage_errors(args: tuple, message: str) -> None:
+    with pytest.raises(UsageError, match=message):
+        report_layout(*args, reporting=True, to="--casualty-report")
+    assert report_layout(None, None, None, reporting=False, to="x") == ReportLayout()
+    assert report_layout("scorer", None, "7", reporting=True, to="x").system == "7"
+
+
+@pytest.mark.parametrize(
+    ("command", "args", "message"),
+    [
+        ("analyze", ["--team", "ARA"], "apply to --casualty-report"),
+        ("analyze", ["--casualty-report", "r.json", "--casualty-format", "xml"], "'xml'"),
+        ("monitor", ["--casualty-format", "scorer"], "apply to --casualty-reports or"),
+        ("monitor", ["--casualty-reports", "r.jsonl", "--casualty-format", "scorer", "--team", "A"],
+         "no team field"),
+    ],
+)  # fmt: skip
+def test_report_options_errors_exit_2_with_one_line(
+    tmp_path: Path, command: str, args: list[str], message: str
+) -> None:
+    (tmp_path / "v.mp4").write_bytes(b"")
+    cmd = [sys.executable, "-m", "rrmon", command, "v.mp4", *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = (proc.stdout + proc.stderr).strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in lines[0]
+    assert not (tmp_path / "r.json").exists() and not (tmp_path / "r.jsonl").exists()
 
 
 @pytest.mark.parametrize("text", ["48.1", "a,b", "91,0", "0,181", "1,2,3,4", "nan,1"])

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from rrmon.casualty import ReportLayout, finish_report, systems_report
 from rrmon.errors import UsageError
 from rrmon.sinks.casualty import CasualtyReporter, HttpDelivery, Outbox, read_token
 
@@ -49,7 +50,7 @@ class Endpoint:
     gave up, ``refuse`` answers 503 with Retry-After, ``hold`` stores it and answers
     only when ``release`` is set. ``stored`` keeps each idempotency key once, as a
     server that honours the key would; ``received`` every try, ``arrivals`` the time
-    (``now``) of each.
+    (``now``) of each, ``bodies`` the report each carried.
     """
 
     def __init__(
@@ -58,6 +59,7 @@ class Endpoint:
         self.script = list(script or [])
         self.received: list[str] = []
         self.arrivals: list[float] = []
+        self.bodies: list[dict] = []
         self.stored: dict[str, dict] = {}
         self.release = threading.Event()
         self.holding = threading.Event()
@@ -78,6 +80,7 @@ class Endpoint:
                 with outer.lock:
                     outer.received.append(key)
                     outer.arrivals.append(now())
+                    outer.bodies.append(json.loads(body))
                     act = outer.script.pop(0) if outer.script else "ok"
                 if act == "drop":
                     self.close_connection = True
@@ -333,7 +336,7 @@ def test_reporter_sends_first_assessment_and_changes_only() -> None:
         def close(self) -> None:
             pass
 
-    rep = CasualtyReporter([Keep()], drone_id=1)
+    rep = CasualtyReporter([Keep()], layout=ReportLayout("scorer", system="1"))
 
     def window(pid: int | None, t: float, rr: float | None, distress: bool | None) -> dict:
         rec = {"kind": "window", "t_s": t, "rr_60s_bpm": rr, "respiratory_distress": distress}
@@ -357,6 +360,55 @@ def test_reporter_sends_first_assessment_and_changes_only() -> None:
         "respiratory_distress": True
     }
     assert all(r["drone_id"] == 1 for r in got) and rep.reports == 4
+
+
+def test_reporter_hands_on_systems_drafts_timed_by_the_assessment() -> None:
+    got: list[dict] = []
+
+    class Keep:
+        def send(self, report: dict) -> None:
+            got.append(report)
+
+        def close(self) -> None:
+            pass
+
+    t0 = [1.7e9]  # a wall-clock source: the assessment is t0 + the minute's end
+    layout = ReportLayout(team="ARA", system="uav-2")
+    rep = CasualtyReporter([Keep()], layout=layout, source_t0=lambda: t0[0])
+    rec = {"kind": "window", "t_s": 30.0, "person_id": 2, "rr_60s_bpm": 15.2}
+    rec |= {"respiratory_distress": False, "rr_60s": {"t_s": 30.0}}
+    rep.emit(rec | {"time": "2026-12-18T18:00:00.000+00:00"})
+    rep.emit(rec | {"t_s": 35.0, "rr_60s": {"t_s": 35.0}})  # the same values: no report
+    t0[0] = 0.0  # a video file: the assessment is when the update was made (its "time")
+    rep.emit(rec | {"time": "2026-12-18T18:00:00.000+00:00", "respiratory_distress": True})
+    assert [r["rr"]["assessed_at"] for r in got] == [1.7e9 + 30.0, 1797616800.0]
+    assert finish_report(got[0], now=1.7e9 + 42.0) == {
+        "casualty_id": 2,
+        "team": "ARA",
+        "system": "uav-2",
+        "rr": {"value": 15, "time_ago": 12.0},
+        "respiratory_distress": 0,
+    }
+    assert got[1]["respiratory_distress"] == 1 and rep.reports == 2
+
+
+def test_each_http_try_sends_the_age_as_of_that_try(
+    tmp_path: Path, endpoints: list[Endpoint]
+) -> None:
+    ep = Endpoint(["refuse", "refuse"])  # Retry-After 0.2 s: three tries, ≥ 0.16 s apart
+    endpoints.append(ep)
+    http = _delivery(ep.url, tmp_path / "outbox")
+    assessed = time.time() - 100.0
+    draft = systems_report(1, rr_bpm=14.0, distress=None, location=None, assessed_at=assessed)
+    assert draft is not None
+    http.send(draft)
+    http.close()
+    assert http.sent == 1 and http.outbox.pending() == []
+    ages = [b["rr"]["time_ago"] for b in ep.bodies]
+    assert len(ages) == 3 and 100.0 <= ages[0] < ages[1] < ages[2]
+    assert all(b == {"casualty_id": 1, "rr": {"value": 14, "time_ago": a}}
+               for b, a in zip(ep.bodies, ages, strict=True))  # fmt: skip
+    assert len(set(ep.received)) == 1  # one report: one key on every try
 
 
 def test_token_file(tmp_path: Path) -> None:
@@ -414,8 +466,18 @@ def test_monitor_writes_posts_and_keeps_the_same_reports(
     assert proc.returncode == 0, proc.stderr
     written = [json.loads(line) for line in lines.read_text().splitlines()]
     assert {r["casualty_id"] for r in written} == {1, 2, 3}
-    assert all(report_errors(r) == [] for r in written)
-    assert list(ep.stored.values()) == written  # the same reports, in order, each once
+    assert all(report_errors(r) == [] and r["system"] == "1" for r in written)
+    posted = list(ep.stored.values())
+
+    def ages(r: dict) -> tuple[float, float]:
+        return r["rr"]["time_ago"], r["location"]["time_ago"]
+
+    def aged(r: dict) -> dict:
+        return r | {"rr": r["rr"] | {"time_ago": 0}, "location": r["location"] | {"time_ago": 0}}
+
+    assert [aged(r) for r in posted] == [aged(r) for r in written]  # the same, in order, once
+    for p, w in zip(posted, written, strict=True):  # sent after it was written: older
+        assert all(a >= b >= 0 for a, b in zip(ages(p), ages(w), strict=True))
     summary = json.loads((tmp_path / "r.json").read_text())["casualty_reports"]
     assert summary["reports"] == len(written) and summary["http"]["pending"] == 0
 
@@ -437,4 +499,4 @@ def test_reporter_reports_a_move_but_not_a_jitter() -> None:
     for t in (30.0, 35.0, 40.0):
         rec = {"kind": "window", "t_s": t, "person_id": 1, "rr_60s_bpm": 14.0}
         rep.emit(rec | {"respiratory_distress": False, "rr_60s": {"t_s": t}})
-    assert [r["location"]["lat"] for r in got] == [48.1, 48.10004]
+    assert [r["location"]["latitude"] for r in got] == [48.1, 48.10004]

@@ -80,13 +80,20 @@ def analyze_command(
     casualty_report: Path = typer.Option(
         None,
         "--casualty-report",
-        help="Write the casualty reports (DARPA Triage Challenge layout) here: a JSON list.",
+        help="Write the casualty reports (DARPA Triage Challenge) here: a JSON list.",
     ),
     location: str = typer.Option(
         None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
     ),
-    system: int = typer.Option(
-        None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
+    casualty_format: str = typer.Option(
+        None,
+        "--casualty-format",
+        metavar="systems|scorer",
+        help="Casualty report layout: DTC Systems track [systems], or the DTC scorer's.",
+    ),
+    team: str = typer.Option(None, "--team", help="Team name, for systems-layout reports."),
+    system: str = typer.Option(
+        None, "--system", help="Reporting system: a name (systems), the drone_id (scorer)."
     ),
     fix_topic: str = typer.Option(
         None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
@@ -111,7 +118,7 @@ def analyze_command(
     # the heavy stack (numpy, scipy, PyAV, OpenCV, matplotlib) is imported here, not at
     # start-up: `rrmon --help` and usage errors answer without it
     from rrmon.analysis import Request
-    from rrmon.casualty import parse_location
+    from rrmon.casualty import parse_location, report_layout
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.destinations import Outputs, check_destinations
     from rrmon.outputs import OUT_FILES, write_outputs
@@ -132,6 +139,9 @@ def analyze_command(
         source_options={"topic": topic, "fps": fps},
     )
     where = parse_location(location) if location is not None else None
+    layout = report_layout(
+        casualty_format, team, system, reporting=casualty_report is not None, to="--casualty-report"
+    )
     geo = None
     geo_options = (fix_topic, camera_info_topic, heading)
     platform_topics = imu_topic is not None or odom_topic is not None
@@ -168,6 +178,7 @@ def analyze_command(
 
             demo_video(DEMO_DIR)
         report, result, tel = _run(req, telemetry, telemetry_interval, quiet)
+        analysed = time.time()  # when the assessments were made, for a file's reports
     except KeyboardInterrupt:
         raise Interrupted(
             f"interrupted; nothing written{kept_telemetry(telemetry, started)}"
@@ -190,7 +201,10 @@ def analyze_command(
         ) from None
     if casualty_report is not None:
         located = _locate(geo, heading, report, result) if geo is not None else None
-        written.append(write_casualty_reports(casualty_report, report, where, system, located))
+        t0 = result.engine.clock.t_first
+        written.append(
+            write_casualty_reports(casualty_report, report, where, layout, located, t0, analysed)
+        )
     print_written(written)
     if tel is not None and tel.error:  # a full disk stopped the telemetry CSV: exit 5
         raise OutputError(tel.error)
@@ -215,14 +229,28 @@ def _locate(geo: Any, heading: float, report: dict[str, Any], result: Any) -> di
 
 
 def write_casualty_reports(
-    path: Path, report: dict[str, Any], where: Any, system: Any, located: Any = None
+    path: Path,
+    report: dict[str, Any],
+    where: Any,
+    layout: Any,
+    located: Any = None,
+    source_t0: float | None = None,
+    made_at: float | None = None,
 ) -> Path:
-    """``--casualty-report``: the run's casualty reports as one JSON list, atomically."""
+    """``--casualty-report``: the run's casualty reports as one JSON list, atomically,
+    their ``time_ago`` as of now (``rrmon.casualty.reports_from``)."""
     from rrmon.atomic import write_json
     from rrmon.casualty import reports_from
     from rrmon.errors import OutputError
 
-    reports = reports_from(report, location=where, drone_id=system, located=located)
+    reports = reports_from(
+        report,
+        layout=layout,
+        location=where,
+        located=located,
+        source_t0=source_t0,
+        made_at=made_at,
+    )
     try:
         return write_json(path, reports)
     except OSError as exc:

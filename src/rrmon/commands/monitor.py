@@ -135,13 +135,20 @@ def monitor_command(
     casualty_reports: Path = typer.Option(
         None,
         "--casualty-reports",
-        help="Write casualty reports (DARPA Triage Challenge layout) here, one JSON per line.",
+        help="Write casualty reports (DARPA Triage Challenge) here, one JSON per line.",
     ),
     location: str = typer.Option(
         None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
     ),
-    system: int = typer.Option(
-        None, "--system", min=0, help="Reporting system's id (the reports' drone_id)."
+    casualty_format: str = typer.Option(
+        None,
+        "--casualty-format",
+        metavar="systems|scorer",
+        help="Casualty report layout: DTC Systems track [systems], or the DTC scorer's.",
+    ),
+    team: str = typer.Option(None, "--team", help="Team name, for systems-layout reports."),
+    system: str = typer.Option(
+        None, "--system", help="Reporting system: a name (systems), the drone_id (scorer)."
     ),
     report_url: str = typer.Option(
         None, "--report-url", help="POST each casualty report to this URL (needs a token)."
@@ -183,7 +190,7 @@ def monitor_command(
     """Monitor the respiratory rate live, with an update every 5 s."""
     # the heavy stack is imported here, not at start-up (see ``rrmon.commands.analyze``)
     from rrmon.analysis import Request, Run, build_engine, load_request_profile, open_inputs
-    from rrmon.casualty import parse_location
+    from rrmon.casualty import parse_location, report_layout
     from rrmon.commands.analyze import attach_telemetry, kept_telemetry, telemetry_context
     from rrmon.commands.inputs import make_inputs, parse_roi, people_overrides
     from rrmon.commands.summary import print_written, warn
@@ -232,6 +239,13 @@ def monitor_command(
     endpoint = parse_endpoint(foxglove) if foxglove is not None else None
     where = parse_location(location) if location is not None else None
     delivery = _delivery_options(report_url, report_token_file, report_outbox)
+    layout = report_layout(
+        casualty_format,
+        team,
+        system,
+        reporting=casualty_reports is not None or delivery is not None,
+        to="--casualty-reports or --report-url",
+    )
     geo = None
     platform_topics = imu_topic is not None or odom_topic is not None
     if fix_topic is not None or heading is not None or (camera_info_topic and not platform_topics):
@@ -345,7 +359,11 @@ def monitor_command(
                         return _place(monitor, current(), heading, cid, t_s)
 
                 reporter = CasualtyReporter(
-                    deliveries, location=where, drone_id=system, locate=locate
+                    deliveries,
+                    layout=layout,
+                    location=where,
+                    locate=locate,
+                    source_t0=lambda: monitor.t0,
                 )
                 sinks.append(reporter)
             if board_at is not None:

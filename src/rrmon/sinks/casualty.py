@@ -1,8 +1,11 @@
 """Casualty reports from the monitor's updates, delivered without loss (beyond the paper).
 
 ``CasualtyReporter`` is a sink: from each window update it builds the casualty's report
-(``rrmon.casualty``) and hands it on when the casualty is first assessed and whenever a
-reported value changes. Where it goes:
+(``rrmon.casualty``, in the layout of ``--casualty-format``) and hands it on when the
+casualty is first assessed and whenever a reported value changes. What it hands on is a
+draft, timed by the absolute assessment time: each delivery finishes it
+(``rrmon.casualty.finish_report``: ``time_ago`` from that time to now, validated) at the
+moment it writes or sends it. Where it goes:
 
 * ``--casualty-reports FILE.jsonl``: one report per line, flushed (``JsonlSink``);
 * a ROS 2 topic, ``<namespace>/casualty_reports``, JSON in ``std_msgs/String``, over the
@@ -10,17 +13,19 @@ reported value changes. Where it goes:
 * ``--report-url URL``: ``HttpDelivery``, a POST per report with the bearer token of
   ``--report-token-file``.
 
-HTTP delivery goes through an on-disk ``Outbox``: a report is written there (atomically)
-before it is sent and leaves only once the endpoint acknowledged it (2xx), so a report
-survives an endpoint that is down, slow or refusing, and a restart of rrmon: the next
-session replays what is left, oldest first. A sender thread retries with exponential
-back-off (``Retry-After`` honoured, capped: once the endpoint is back, the next try comes
-within one cap, however long it was down); its waits go through a ``Clock``, so a test
-can let minutes of outage pass on a fake one. Each report carries an ``Idempotency-Key``
-header, the same on every try: an acknowledged report is recorded in the outbox's ledger
-before its file goes and is never sent again; the one case where the same report can
-arrive twice is a report the endpoint took but whose answer never came back (rrmon
-killed, or the answer lost, mid-send), and that second copy has the same key.
+HTTP delivery goes through an on-disk ``Outbox``: a report's draft is written there
+(atomically) before it is sent, each try sends it finished at that try, and it leaves
+only once the endpoint acknowledged it (2xx), so a report survives an endpoint that is
+down, slow or refusing, and a restart of rrmon: the next session replays what is left,
+oldest first. A sender thread retries with exponential back-off (``Retry-After``
+honoured, capped: once the endpoint is back, the next try comes within one cap, however
+long it was down); its waits go through a ``Clock``, so a test can let minutes of outage
+pass on a fake one. Each report carries an ``Idempotency-Key`` header, the same on every
+try: an acknowledged report is recorded in the outbox's ledger before its file goes and
+is never sent again; the one case where the same report can arrive twice is a report the
+endpoint took but whose answer never came back (rrmon killed, or the answer lost,
+mid-send), and that second copy has the same key (and, in the systems layout, a later
+``time_ago``).
 """
 
 from __future__ import annotations
@@ -34,20 +39,26 @@ import random
 import threading
 import time
 from collections.abc import Callable, Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any, Protocol
 
 from rrmon.atomic import atomic_write_text
 from rrmon.casualty import (
+    DEFAULT_LAYOUT,
     EARTH_RADIUS_M,
     SINGLE_SUBJECT_ID,
     Location,
-    casualty_report,
-    validate_report,
+    ReportLayout,
+    assessed_at,
+    finish_report,
+    report_errors,
+    stamp_report,
 )
 from rrmon.errors import UsageError
 from rrmon.sinks import Record
 from rrmon.sinks.jsonl import JsonlSink
+from rrmon.triage import whole_breaths
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +85,8 @@ class WallClock:
 
 
 class Delivery(Protocol):
-    """Where casualty reports go."""
+    """Where casualty reports go: ``send`` takes a draft and finishes it when it writes
+    or sends it (``rrmon.casualty.finish_report``)."""
 
     def send(self, report: dict[str, Any]) -> None: ...
 
@@ -103,19 +115,22 @@ class CasualtyReporter:
     """A sink that turns window updates into casualty reports on change (module doc).
 
     ``location`` is everyone's; ``locate(casualty_id, t_s)`` each one's at session time
-    ``t_s`` (None: not known).
+    ``t_s`` (None: not known). ``source_t0()``: the source time of the session's first
+    frame (``rrmon.casualty.assessed_at``; None: not a wall clock).
     """
 
     def __init__(
         self,
         deliveries: Sequence[Delivery],
         *,
+        layout: ReportLayout = DEFAULT_LAYOUT,
         location: Location | None = None,
-        drone_id: int | None = None,
         locate: Callable[[int, float], Location | None] | None = None,
+        source_t0: Callable[[], float | None] | None = None,
     ) -> None:
         self.deliveries = list(deliveries)
-        self.location, self.drone_id, self.locate = location, drone_id, locate
+        self.layout, self.location, self.locate = layout, location, locate
+        self.source_t0 = source_t0
         self.reports = 0
         self._last: dict[int, tuple[Any, ...]] = {}
 
@@ -125,26 +140,34 @@ class CasualtyReporter:
         cid = record.get("person_id", SINGLE_SUBJECT_ID)
         minute = record.get("rr_60s") or {}
         t_s = minute.get("t_s", record["t_s"])
-        report = casualty_report(
+        rr, distress = record.get("rr_60s_bpm"), record.get("respiratory_distress")
+        where = self.locate(cid, t_s) if self.locate is not None else self.location
+        t0 = self.source_t0() if self.source_t0 is not None else None
+        made = datetime.fromisoformat(record["time"]).timestamp() if "time" in record else None
+        draft = self.layout.draft(
             cid,
-            rr_bpm=record.get("rr_60s_bpm"),
+            rr_bpm=rr,
             t_s=t_s,
             observed_from_s=minute.get("observed_from_s"),
-            distress=record.get("respiratory_distress"),
-            location=self.locate(cid, t_s) if self.locate is not None else self.location,
-            drone_id=self.drone_id,
+            distress=distress,
+            location=where,
+            assessed_at=assessed_at(t0, t_s, made if made is not None else time.time()),
         )
-        if report is None:
+        if draft is None:
             return
         last = self._last.get(cid)
-        values = (report.get("vitals"), report.get("injuries"), report.get("location"))
+        values = (
+            None if rr is None else whole_breaths(rr),
+            distress,
+            None if where is None else where.to_dict(),
+        )
         if last is not None and last[:2] == values[:2] and not moved(last[2], values[2]):
             return
         self._last[cid] = values
-        validate_report(report)
+        finish_report(draft)  # a draft off its schema is a bug, found before it is kept
         self.reports += 1
         for d in self.deliveries:
-            d.send(report)
+            d.send(draft)
 
     def close(self) -> None:
         for d in self.deliveries:
@@ -157,7 +180,7 @@ class FileDelivery(JsonlSink):
     option = "--casualty-reports"
 
     def send(self, report: dict[str, Any]) -> None:
-        self.emit(report)
+        self.emit(finish_report(report))
 
 
 class TopicDelivery:
@@ -167,7 +190,7 @@ class TopicDelivery:
         self.publisher = publisher
 
     def send(self, report: dict[str, Any]) -> None:
-        self.publisher.publish_report(json.dumps(report, allow_nan=False))
+        self.publisher.publish_report(json.dumps(finish_report(report), allow_nan=False))
 
     def close(self) -> None:
         """The publisher is the monitor's own sink, closed with it."""
@@ -201,7 +224,8 @@ class Outbox:
         atomic_write_text(ledger, "".join(f"{k}\n" for k in sent[-1:]))  # the last, for _seq
 
     def put(self, report: dict[str, Any]) -> str:
-        """Keep ``report`` until ``done``; returns its key."""
+        """Keep ``report`` (a draft: ``HttpDelivery`` finishes it at each try) until
+        ``done``; returns its key."""
         text = json.dumps(report, sort_keys=True, separators=(",", ":"), allow_nan=False)
         with self._lock:
             self._seq += 1
@@ -309,9 +333,16 @@ class HttpDelivery:
         import httpx
 
         try:
-            body = path.read_bytes()
+            report = stamp_report(json.loads(path.read_bytes()))  # time_ago as of this try
         except FileNotFoundError:  # another sender on the same outbox took it
             return "sent", None
+        except (ValueError, AttributeError):  # not JSON, or not an object: never sent
+            report = None
+        errors = report_errors(report)
+        if errors:
+            log.warning("outbox %s: not a valid report (%s), set aside", path.name, errors[0])
+            return "rejected", None
+        body = json.dumps(report, allow_nan=False).encode()
         try:
             r = client.post(self.url, content=body, headers={"Idempotency-Key": path.stem})
         except httpx.HTTPError as exc:

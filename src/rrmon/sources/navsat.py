@@ -18,7 +18,7 @@ import time
 from collections import deque
 from collections.abc import Iterable
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,18 +44,22 @@ class Geo:
     intrinsics: tuple[float, float, float, float]
 
     def fix_at(self, t: float) -> Location | None:
-        """The latest fix at or before ``t`` (source seconds), if under ``MAX_FIX_AGE_S``.
+        """The latest fix at or before ``t`` (source seconds), if under ``MAX_FIX_AGE_S``,
+        with its age at ``t`` (``Location.age_s``).
 
         Examples
         --------
         >>> g = Geo(((10.0, Location(1.0, 2.0)), (20.0, Location(1.5, 2.0))), (1, 1, 0, 0))
         >>> g.fix_at(25.0).lat, g.fix_at(15.0).lat, g.fix_at(5.0), g.fix_at(31.0)
         (1.5, 1.0, None, None)
+        >>> g.fix_at(25.0).age_s
+        5.0
         """
         i = bisect.bisect_right([s for s, _ in self.fixes], t + 1e-9) - 1
         if i < 0 or t - self.fixes[i][0] > MAX_FIX_AGE_S:
             return None
-        return self.fixes[i][1]
+        stamp, fix = self.fixes[i]
+        return replace(fix, age_s=max(0.0, t - stamp))
 
 
 def fix_location(msg: Any) -> Location | None:
@@ -66,7 +70,7 @@ def fix_location(msg: Any) -> Location | None:
     >>> from types import SimpleNamespace as M
     >>> fix = lambda s, lat: M(status=M(status=s), latitude=lat, longitude=11.5, altitude=5.0)
     >>> fix_location(fix(0, 48.1)), fix_location(fix(-1, 48.1)), fix_location(fix(0, math.nan))
-    (Location(lat=48.1, lon=11.5, alt=5.0), None, None)
+    (Location(lat=48.1, lon=11.5, alt=5.0, age_s=0.0), None, None)
     """
     lat, lon, alt = (float(v) for v in (msg.latitude, msg.longitude, msg.altitude))
     if msg.status.status < 0 or not (math.isfinite(lat) and math.isfinite(lon)):
