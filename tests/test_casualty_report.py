@@ -261,6 +261,7 @@ def test_three_simulated_casualties_give_three_valid_reports(tmp_path: Path) -> 
     out = tmp_path / "reports.json"
     cmd = [sys.executable, "-m", "rrmon", "analyze", str(video), "--people", "all", "-q"]
     cmd += ["--casualty-report", str(out), "--location", "48.1,11.5,520", "--system", "2"]
+    cmd += ["--casualty-format", "scorer"]
     cmd += ["--json", str(tmp_path / "report.json")]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -383,8 +384,11 @@ GEO = ["--fix-topic", "/gps/fix", "--camera-info-topic", "/cam/camera_info", "--
 
 
 def _north_east(report: dict) -> tuple[float, float]:
-    north = math.radians(report["location"]["lat"] - 48.1) * EARTH_RADIUS_M
-    east = math.radians(report["location"]["lon"] - 11.5) * EARTH_RADIUS_M * math.cos(0.8395)
+    """Where ``report`` (either layout) places the casualty from the bag's fix, metres."""
+    loc = report["location"]
+    lat, lon = loc.get("latitude", loc.get("lat")), loc.get("longitude", loc.get("lon"))
+    north = math.radians(lat - 48.1) * EARTH_RADIUS_M
+    east = math.radians(lon - 11.5) * EARTH_RADIUS_M * math.cos(0.8395)
     return north, east
 
 
@@ -400,7 +404,9 @@ def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path, located_bag: Path)
     north, east = _north_east(report)
     print(f"placed {north:.2f} m north, {east:.2f} m east; simulated 4 m north")
     assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0
-    assert report["location"]["alt"] == 520.0
+    # the fix (every 2 s) is at most 2 s older than the assessment it placed
+    fix_age = report["location"]["time_ago"] - report["rr"]["time_ago"]
+    assert 0.0 <= fix_age < 2.0 + 1e-3 and report["rr"]["time_ago"] >= 0.0
 
 
 @pytest.mark.slow

@@ -427,13 +427,15 @@ def test_monitor_places_casualties_from_live_fix_and_camera_info_topics(
     monitor = subprocess.Popen(
         [sys.executable, "-m", "rrmon", "monitor", f"ros2:{image}", "--ros2-transport", "dds",
          "--ros2-qos", "reliable", "--stall", "1.5", "-q", "--jsonl", str(live),
-         "--casualty-reports", str(lines), "--json", str(tmp_path / "live.json"), *GEO],
+         "--casualty-reports", str(lines), "--json", str(tmp_path / "live.json"), *GEO,
+         "--casualty-format", "scorer"],
         env=dds_env, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     procs.append(monitor)
     # the same bag read directly, while the robot publishes it live
     bag_lines = tmp_path / "bag_reports.jsonl"
-    _run(str(located_bag), "-q", "--casualty-reports", str(bag_lines), *GEO)
+    _run(str(located_bag), "-q", "--casualty-reports", str(bag_lines), *GEO,
+         "--casualty-format", "scorer")  # fmt: skip
     expected = _lines(bag_lines)
     assert camera.wait(timeout=120) == 0
     _wait_for(lambda: any(r.get("event") == "source_lost" for r in _lines(live)), 60, "loss")
@@ -442,6 +444,7 @@ def test_monitor_places_casualties_from_live_fix_and_camera_info_topics(
 
     reports = _lines(lines)
     assert reports == expected  # the bag's reports: the same fixes, boxes and times
+    # (the scorer layout: its times are the session's, not ages that grow while it runs)
     assert len(reports) == 2 and all(report_errors(r) == [] for r in reports)
     # before 32 s only NO_FIX (at 0, 0) and NaN fixes came: no location, never 0, 0 or NaN
     assert "location" not in reports[0] and reports[0]["assessment_time"] < 34.0

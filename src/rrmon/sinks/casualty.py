@@ -93,6 +93,18 @@ class Delivery(Protocol):
     def close(self) -> None: ...
 
 
+def iso_seconds(text: str) -> float:
+    """An update's wall ``time`` (ISO 8601, ``rrmon.live.wall_time``) in seconds since
+    the epoch.
+
+    Examples
+    --------
+    >>> iso_seconds("1970-01-01T00:01:40.500+00:00")
+    100.5
+    """
+    return datetime.fromisoformat(text).timestamp()
+
+
 def moved(a: dict[str, float] | None, b: dict[str, float] | None) -> bool:
     """Whether report location ``b`` differs from ``a``: one of them unknown, or farther
     apart than ``MOVED_M`` (a box jittering by a pixel moves a casualty by centimetres).
@@ -143,7 +155,7 @@ class CasualtyReporter:
         rr, distress = record.get("rr_60s_bpm"), record.get("respiratory_distress")
         where = self.locate(cid, t_s) if self.locate is not None else self.location
         t0 = self.source_t0() if self.source_t0 is not None else None
-        made = datetime.fromisoformat(record["time"]).timestamp() if "time" in record else None
+        made = time.time() if "time" not in record else iso_seconds(record["time"])
         draft = self.layout.draft(
             cid,
             rr_bpm=rr,
@@ -151,7 +163,7 @@ class CasualtyReporter:
             observed_from_s=minute.get("observed_from_s"),
             distress=distress,
             location=where,
-            assessed_at=assessed_at(t0, t_s, made if made is not None else time.time()),
+            assessed_at=assessed_at(t0, t_s, made),
         )
         if draft is None:
             return
