@@ -6,7 +6,7 @@ DDS) and with ``--foxglove`` / ``--mcap`` serves or records it for Foxglove
 (``rrmon.sinks.foxglove``); Ctrl-C ends the session with a summary and the report
 ``rrmon analyze`` writes (``--out``, ``--json``). See ``rrmon.live`` for the update
 records and ``rrmon.sources`` for the SOURCE forms. Casualty reports in the DARPA Triage
-Challenge's layout go to ``--casualty-reports``, ``--report-url`` and, when publishing,
+Challenge's layouts go to ``--casualty-reports``, ``--report-url`` and, when publishing,
 ROS 2 (``rrmon.sinks.casualty``); ``--board`` serves the casualty board
 (``rrmon.board``). Nothing listens on a port unless ``--foxglove`` or ``--board`` is
 given.
