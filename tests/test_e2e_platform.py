@@ -112,9 +112,18 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     return bag, roi
 
 
+def _paper_camera(tmp_path: Path) -> str:
+    """A config without the image's ego-motion: what the IMU alone does (the video is
+    a still camera's, so the image would not see the motion the IMU reports)."""
+    path = tmp_path / "no_ego.yaml"
+    path.write_text("ego:\n  enabled: false\n")
+    return str(path)
+
+
 def _report(tmp_path: Path, bag: Path, roi: str, *extra: str) -> dict:
     out = tmp_path / f"r{len(extra)}.json"
-    _cli("analyze", str(bag), "--topic", "/cam", "--roi", roi, "--json", str(out), "-q", *extra)
+    _cli("analyze", str(bag), "--topic", "/cam", "--roi", roi, "--json", str(out), "-q",
+         "--config", _paper_camera(tmp_path), *extra)  # fmt: skip
     return json.loads(out.read_text())
 
 
@@ -162,7 +171,7 @@ def test_monitor_says_when_the_imu_says_the_robot_moved(tmp_path, recording):
     bag, roi = recording
     jsonl = tmp_path / "u.jsonl"
     _cli("monitor", str(bag), "--topic", "/cam", "--roi", roi, "--imu-topic", "/imu",
-         "--jsonl", str(jsonl), "-q")  # fmt: skip
+         "--jsonl", str(jsonl), "-q", "--config", _paper_camera(tmp_path))  # fmt: skip
     records = [json.loads(line) for line in jsonl.read_text().splitlines()]
     events = [(r["event"], r["t_s"]) for r in records if r["kind"] == "event"]
     robot = [e for e in events if e[0].startswith("robot")]
