@@ -186,3 +186,34 @@ def test_an_absence_from_the_first_frame_ends_when_breathing_appears() -> None:
     assert log.breathing == "present"
     late = [w for w in log.windows if w.start_s >= 35.0]
     assert late and all(w.accepted and abs(w.rr_bpm - 15.0) < 0.6 for w in late)
+
+
+def both_measures(px_per_mm: float, seconds: float = 30.0) -> list:
+    """Intensity blocks that show a 15 BPM rhythm, displacement blocks with only noise."""
+    t, shading = blocks(np.ones(int(seconds * FS)))
+    # a still chest's measured displacement: estimation noise, which (a difference of
+    # two frames' noise) rises with frequency, so it puts less into the band than above it
+    rng = np.random.default_rng(1)
+    still = 0.2 * np.diff(rng.standard_normal((t.size + 1, 64)), axis=0)
+    signals = {
+        "intensity": BlockSignals(shading, None, np.ones(64)),
+        "motion": BlockSignals(still, None, np.ones(64)),
+    }
+    out, history = [], WindowHistory()
+    for k, end in enumerate(np.arange(15.0, t[-1] + 1e-9, 5.0)):
+        w, history = analyse_window(
+            t, signals, start=end - 15.0, end=end, method=METHOD, history=history,
+            px_per_m=1000.0 * px_per_mm, index=k,
+        )  # fmt: skip
+        out.append(w)
+    return out
+
+
+def test_an_intensity_rhythm_without_chest_motion_is_no_rate_where_motion_would_show() -> None:
+    # 5 px per mm: 4 mm of chest rise would stand far above 0.2 px of displacement noise;
+    # the chest does not move, so the intensity's rhythm is shading, sway or light
+    near = both_measures(px_per_mm=5.0)
+    assert near and all(not w.accepted and w.reason == Reason.NOISE_FLOOR for w in near)
+    # 0.05 px per mm: the displacement could not show breathing; the intensity keeps it
+    far = both_measures(px_per_mm=0.05)
+    assert all(w.accepted and w.measure == "intensity" and abs(w.rr_bpm - 15) < 1 for w in far)

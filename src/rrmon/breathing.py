@@ -263,6 +263,18 @@ class Detectability:
     detectable: bool
 
 
+LOW_NORMAL_MM = 4.0  # the low end of quiet breathing's chest-wall excursion (Droitcour 2004)
+
+
+def displacement_would_show(limit: Detectability | None, cfg: BreathingConfig) -> bool:
+    """Whether breathing at the low end of the normal range (``LOW_NORMAL_MM``, 16 times
+    the power of ``min_excursion_mm``'s 1 mm) would stand ``detect_snr`` noise floors
+    above the noise in the chest's displacement (``limit``, its ``detectability``)."""
+    if limit is None:
+        return False
+    return limit.snr * (LOW_NORMAL_MM / cfg.min_excursion_mm) ** 2 >= cfg.detect_snr
+
+
 def detectability(
     amp: Amplitude,
     sensitivity: np.ndarray | None,

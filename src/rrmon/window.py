@@ -31,6 +31,7 @@ from rrmon.breathing import (
     Event,
     check_breathing,
     detectability,
+    displacement_would_show,
     measure_amplitude,
     reference_blocks,
     signal_to_noise,
@@ -460,6 +461,17 @@ def analyse_window(
         name: detectability(amps[name], s.sensitivity, px_per_m, method.breathing, method.top_k)
         for name, s in signals.items()
     }
+    if (
+        measure == INTENSITY
+        and v.accepted
+        and MOTION in amps
+        and displacement_would_show(limits.get(MOTION), method.breathing)
+        and signal_to_noise(amps[MOTION], method.top_k) <= method.breathing.floor_ratio
+    ):
+        # breathing moves the chest: where the displacement would show it and stays in its
+        # noise (rrmon.breathing), the intensity's rhythm is sway, shading or light
+        v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.NOISE_FLOOR)
+        verdicts[measure] = v
     check, breathing = check_breathing(
         amps,
         measure,
