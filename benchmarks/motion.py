@@ -5,8 +5,8 @@
 Simulated videos (``rrmon simulate --robot-motion …``, 640×360 at 10 fps), each with a
 still-camera twin (the same scene and seed, ``--robot-motion none``):
 
-* trotting in place (SPOT) in RGB at 2 and 4 m, and in low light (Vision 60, outdoors
-  at night) at 3 m;
+* trotting in place (SPOT) in RGB at 2 and 4 m, in low light (Vision 60, outdoors
+  at night) at 3 m, and in NIR (indoors, dark) and thermal at 3 m;
 * an approach from 6 to 3 m at 0.5 m/s, then standing still;
 * a wheeled robot (Husky) driving at 2 m;
 * the paper's protocol (normal, 20 s breath-hold, deep) while trotting at 3 m;
@@ -73,6 +73,22 @@ def cases(quick: bool) -> list[Case]:
             trot,
             dict(distance_m=3.0, breathing="steady:14", **lowlight),
             platform="vision60",
+        ),  # fmt: skip
+        Case(
+            "trot NIR 3 m",
+            trot,
+            dict(
+                distance_m=3.0,
+                breathing="steady:15",
+                modality=Modality.NIR,
+                environment="indoor-dark",
+                seed=2,
+            ),
+        ),  # fmt: skip
+        Case(
+            "trot thermal 3 m",
+            trot,
+            dict(distance_m=3.0, breathing="steady:12", modality=Modality.THERMAL, seed=3),
         ),  # fmt: skip
         Case("approach 6→3 m", approach, dict(distance_m=6.0, breathing="steady:18")),
         Case(
