@@ -179,59 +179,67 @@ SLOWEST_BPM = 3.0  # below this a window's 25 s hold too few cycles to show a pe
 HARMONIC_MAX = 4.0
 
 
-def raw_spectrum(raw: np.ndarray, fs: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frequencies (Hz) and mean power of the blocks' signals ``raw`` (n, k) before the
-    band-pass: linear trend removed, z-normalised, Hann window, zero-padded to ``nfft``."""
+@dataclass(frozen=True, slots=True)
+class RawSpectrum:
+    """The mean power ``power`` at frequencies ``f`` (Hz) of a window's retained blocks
+    before the band-pass; ``resolution_hz`` is one bin of the unpadded window (fs / n)."""
+
+    f: np.ndarray
+    power: np.ndarray
+    resolution_hz: float
+
+
+def raw_spectrum(raw: np.ndarray, fs: float, nfft: int) -> RawSpectrum:
+    """The spectrum of the blocks' signals ``raw`` (n, k) before the band-pass, the window
+    with its history: linear trend removed, z-normalised, Hann window, zero-padded to
+    ``nfft``, averaged over the blocks. Read by ``below_band`` and ``slower_dominant``."""
     n = raw.shape[0]
     nfft = max(nfft, n)
     z = znorm(signal.detrend(raw, axis=0))
     power = (np.abs(np.fft.rfft(z * np.hanning(n)[:, None], n=nfft, axis=0)) ** 2).mean(axis=1)
-    return np.fft.rfftfreq(nfft, d=1.0 / fs), power
+    return RawSpectrum(np.fft.rfftfreq(nfft, d=1.0 / fs), power, fs / n)
 
 
-def slower_dominant(raw: np.ndarray, fs: float, rr_bpm: float, nfft: int) -> bool:
+def slower_dominant(spec: RawSpectrum, rr_bpm: float) -> bool:
     """Whether something slower than the window's rate moves the chest more than the rate.
 
-    ``raw`` (n, k) are the retained blocks' signals before the band-pass, the window with
-    its history. A band-pass over a spectrum that falls with frequency makes a peak at
-    its lower edge: the postural sway of a person who holds their breath (broadband,
-    mostly below 0.5 Hz: Prieto et al., IEEE Trans. BME 43(9), 1996), slow light drift
-    and breathing below the band all come out of the 8–35 BPM filter as a "rate" near
-    8–11 BPM. Breathing is the chest's strongest slow rhythm, so a rate is kept only
-    where no frequency from ``SLOWEST_BPM`` up to one resolution (``fs / n``) below it
-    holds as much power in the unfiltered spectrum as the rate itself (``raw_spectrum``).
+    ``spec`` is the window's unfiltered spectrum (``raw_spectrum``). A band-pass over a
+    spectrum that falls with frequency makes a peak at its lower edge: the postural sway
+    of a person who holds their breath (broadband, mostly below 0.5 Hz: Prieto et al.,
+    IEEE Trans. BME 43(9), 1996), slow light drift and breathing below the band all come
+    out of the 8–35 BPM filter as a "rate" near 8–11 BPM. Breathing is the chest's
+    strongest slow rhythm, so a rate is kept only where no frequency from
+    ``SLOWEST_BPM`` up to one resolution (``fs / n``) below it holds as much power in
+    the unfiltered spectrum as the rate itself.
 
     Examples
     --------
     >>> rng = np.random.default_rng(1)
     >>> t = np.arange(0, 25, 0.1)
     >>> sway = np.cumsum(np.cumsum(rng.standard_normal((t.size, 4)), 0), 0)  # red
-    >>> slower_dominant(sway, 10.0, 9.5, 2048)
+    >>> slower_dominant(raw_spectrum(sway, 10.0, 2048), 9.5)
     True
     >>> breath = np.sin(2 * np.pi * 0.25 * t)[:, None] + 0.05 * sway / sway.std()
-    >>> slower_dominant(breath, 10.0, 15.0, 2048)
+    >>> slower_dominant(raw_spectrum(breath, 10.0, 2048), 15.0)
     False
     """
-    n = raw.shape[0]
-    f, power = raw_spectrum(raw, fs, nfft)
-    below = (f >= SLOWEST_BPM / 60.0) & (f <= rr_bpm / 60.0 - fs / n)
+    f, power = spec.f, spec.power
+    below = (f >= SLOWEST_BPM / 60.0) & (f <= rr_bpm / 60.0 - spec.resolution_hz)
     at_rate = float(np.interp(rr_bpm / 60.0, f, power))
     return bool(below.any()) and float(power[below].max()) >= at_rate
 
 
-def below_band(
-    raw: np.ndarray, fs: float, rr_bpm: float, band_bpm: tuple[float, float], nfft: int
-) -> bool:
+def below_band(spec: RawSpectrum, rr_bpm: float, band_bpm: tuple[float, float]) -> bool:
     """Whether the window's in-band rate is the harmonic of breathing below the band.
 
-    ``raw`` (n, k) are the retained blocks' signals before the band-pass, the window with
-    its history. Breathing at 5–7 BPM puts its second harmonic inside 8–35 BPM, where it
-    passes for the rate; the subharmonic tests of §III-E cannot correct to a rate
-    outside the band. Here the unfiltered spectrum (linear trend removed, Hann,
-    z-normalised blocks averaged) is read at rr/2 below the band's low edge: a peak
-    there (prominent by half its height, which the slope of slow drift is not), within
-    half a frequency bin, with ``HARMONIC_MAX`` times the power at the rate, is the
-    fundamental and the rate its harmonic.
+    ``spec`` is the window's unfiltered spectrum (``raw_spectrum``). Breathing at 5–7
+    BPM puts its second harmonic inside 8–35 BPM, where it passes for the rate; the
+    subharmonic tests of §III-E cannot correct to a rate outside the band. Here the
+    unfiltered spectrum (linear trend removed, Hann, z-normalised blocks averaged) is
+    read at rr/2 below the band's low edge: a peak there (prominent by half its height,
+    which the slope of slow drift is not), within half a frequency bin, with
+    ``HARMONIC_MAX`` times the power at the rate, is the fundamental and the rate its
+    harmonic.
 
     Examples
     --------
@@ -239,14 +247,13 @@ def below_band(
 
     >>> t = np.arange(0, 25, 0.1)
     >>> x = np.sin(2 * np.pi * 0.1 * t) + 0.3 * np.sin(2 * np.pi * 0.2 * t)
-    >>> below_band(x[:, None], 10.0, 12.0, (8, 35), 2048)
+    >>> below_band(raw_spectrum(x[:, None], 10.0, 2048), 12.0, (8, 35))
     True
-    >>> below_band(np.sin(2 * np.pi * 0.2 * t)[:, None], 10.0, 12.0, (8, 35), 2048)
+    >>> below_band(raw_spectrum(np.sin(2 * np.pi * 0.2 * t)[:, None], 10.0, 2048), 12.0, (8, 35))
     False
     """
-    n = raw.shape[0]
-    f, power = raw_spectrum(raw, fs, nfft)
-    half_bin = 0.5 * fs / n
+    f, power = spec.f, spec.power
+    half_bin = 0.5 * spec.resolution_hz
     # a peak, not a wiggle on the slope of slow drift: it stands out by half its height
     peaks, _ = signal.find_peaks(power, prominence=0.0)
     peaks = peaks[signal.peak_prominences(power, peaks)[0] >= 0.5 * power[peaks]]

@@ -49,7 +49,13 @@ from rrmon.filtering import (
 )
 from rrmon.jsonfmt import rounded
 from rrmon.platform_motion import PlatformCheck
-from rrmon.rate import below_band, cross_window_check, slower_dominant, window_rate
+from rrmon.rate import (
+    below_band,
+    cross_window_check,
+    raw_spectrum,
+    slower_dominant,
+    window_rate,
+)
 from rrmon.reasons import Reason
 from rrmon.sqi import SqiResult, assess_window
 
@@ -441,13 +447,13 @@ def analyse_window(
         if v.accepted and signal_to_noise(amps[name], method.top_k) < 1.0:
             # a periodicity with less in-band power than noise alone puts there
             v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.NOISE_FLOOR)
-        if v.accepted and below_band(
-            raw[name][:, top], fps, v.rr_bpm, method.band_bpm, method.nfft
-        ):
-            v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
-        if v.accepted and slower_dominant(raw[name][:, top], fps, v.rr_bpm, method.nfft):
-            # the filter's lower edge over sway or drift, not a breathing rhythm
-            v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.SLOWER_MOTION)
+        if v.accepted:
+            spec = raw_spectrum(raw[name][:, top], fps, method.nfft)  # once, for both tests
+            if below_band(spec, v.rr_bpm, method.band_bpm):
+                v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.BELOW_BAND)
+            elif slower_dominant(spec, v.rr_bpm):
+                # the filter's lower edge over sway or drift, not a breathing rhythm
+                v = dataclasses.replace(v, accepted=False, rr_bpm=None, reason=Reason.SLOWER_MOTION)
         verdicts[name] = v
     if any(v.reason == Reason.BELOW_BAND for v in verdicts.values()):
         # breathing slower than the band is the subject's, whichever measure showed it
