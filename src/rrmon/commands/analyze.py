@@ -9,6 +9,15 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from rrmon.commands.options import (
+    CasualtyFormat,
+    Heading,
+    ImuTopic,
+    Location,
+    OdomTopic,
+    System,
+    Team,
+)
 from rrmon.commands.summary import console, print_summary, print_written, warn
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS, load_profile
 from rrmon.errors import Interrupted, OutputError, UsageError
@@ -82,34 +91,19 @@ def analyze_command(
         "--casualty-report",
         help="Write the casualty reports (DARPA Triage Challenge) here: a JSON list.",
     ),
-    location: str = typer.Option(
-        None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
-    ),
-    casualty_format: str = typer.Option(
-        None,
-        "--casualty-format",
-        metavar="systems|scorer",
-        help="Casualty report layout: DTC Systems track [systems], or the DTC scorer's.",
-    ),
-    team: str = typer.Option(None, "--team", help="Team name, for systems-layout reports."),
-    system: str = typer.Option(
-        None, "--system", help="Reporting system: a name (systems), the drone_id (scorer)."
-    ),
+    location: Location = None,
+    casualty_format: CasualtyFormat = None,
+    team: Team = None,
+    system: System = None,
     fix_topic: str = typer.Option(
         None, "--fix-topic", help="Bag input: NavSatFix topic, to place each casualty."
     ),
     camera_info_topic: str = typer.Option(
         None, "--camera-info-topic", help="Bag input: the camera's CameraInfo topic."
     ),
-    heading: float = typer.Option(
-        None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
-    ),
-    imu_topic: str = typer.Option(
-        None, "--imu-topic", help="Bag or ros2: input: the robot's sensor_msgs/Imu topic."
-    ),
-    odom_topic: str = typer.Option(
-        None, "--odom-topic", help="Bag or ros2: input: the robot's nav_msgs/Odometry topic."
-    ),
+    heading: Heading = None,
+    imu_topic: ImuTopic = None,
+    odom_topic: OdomTopic = None,
     telemetry: Path = typer.Option(None, help="Write CPU/GPU/memory/power samples (CSV)."),
     telemetry_interval: float = typer.Option(0.5, help="Telemetry sampling interval (s)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),

@@ -22,6 +22,15 @@ from typing import Any
 import typer
 from rich.console import Console
 
+from rrmon.commands.options import (
+    CasualtyFormat,
+    Heading,
+    ImuTopic,
+    Location,
+    OdomTopic,
+    System,
+    Team,
+)
 from rrmon.config import AUTO, MODALITY_CHOICES, PLATFORMS
 from rrmon.errors import Interrupted, OutputError, UsageError
 from rrmon.sinks import Sink
@@ -137,19 +146,10 @@ def monitor_command(
         "--casualty-reports",
         help="Write casualty reports (DARPA Triage Challenge) here, one JSON per line.",
     ),
-    location: str = typer.Option(
-        None, "--location", metavar="LAT,LON[,ALT]", help="Casualties' location, for reports."
-    ),
-    casualty_format: str = typer.Option(
-        None,
-        "--casualty-format",
-        metavar="systems|scorer",
-        help="Casualty report layout: DTC Systems track [systems], or the DTC scorer's.",
-    ),
-    team: str = typer.Option(None, "--team", help="Team name, for systems-layout reports."),
-    system: str = typer.Option(
-        None, "--system", help="Reporting system: a name (systems), the drone_id (scorer)."
-    ),
+    location: Location = None,
+    casualty_format: CasualtyFormat = None,
+    team: Team = None,
+    system: System = None,
     report_url: str = typer.Option(
         None, "--report-url", help="POST each casualty report to this URL (needs a token)."
     ),
@@ -167,15 +167,9 @@ def monitor_command(
     camera_info_topic: str = typer.Option(
         None, "--camera-info-topic", help="Bag or ros2: input: the camera's CameraInfo topic."
     ),
-    heading: float = typer.Option(
-        None, "--heading", min=0, max=360, help="Compass bearing of the camera's axis (deg)."
-    ),
-    imu_topic: str = typer.Option(
-        None, "--imu-topic", help="Bag or ros2: input: the robot's sensor_msgs/Imu topic."
-    ),
-    odom_topic: str = typer.Option(
-        None, "--odom-topic", help="Bag or ros2: input: the robot's nav_msgs/Odometry topic."
-    ),
+    heading: Heading = None,
+    imu_topic: ImuTopic = None,
+    odom_topic: OdomTopic = None,
     board: str = typer.Option(
         None,
         "--board",
