@@ -18,9 +18,11 @@ over the window), the rejected ones by reason, the windows more than half inside
 and how many of them were rejected, the final RR and its error; for the approach, the
 first window that starts after the robot stopped and the first accepted one.
 
-Cost: ``rrmon analyze`` of a 1080p30 SPOT trot with ego-motion against the same without
-it (the baseline, measured in the same run, alternating), and ``EgoTracker.step`` timed
-alone on the decoded frames. Videos are cached in ``benchmarks/.cache/motion``.
+A 30 fps trot scored with the tracker paced at ``ego.max_fps`` (15 Hz, the default)
+and on every frame (the baseline). Cost: ``rrmon analyze`` of a 1080p30 SPOT trot
+without ego-motion (the baseline), with it on every frame and paced, measured in the
+same run, alternating, and ``EgoTracker.step`` timed alone on the decoded frames.
+Videos are cached in ``benchmarks/.cache/motion``.
 Numbers are measured, never edited.
 """
 
@@ -135,9 +137,13 @@ def video(case: Case, moving: bool) -> tuple[Path, dict]:
     return path, simulate(sc, path)
 
 
-def score(case: Case, path: Path, doc: dict) -> dict:
+def score(case: Case, path: Path, doc: dict, overrides: dict | None = None) -> dict:
     report, _ = analyze(
-        Request(inputs={Modality(doc["camera"]["modality"]): str(path)}, platform=case.platform)
+        Request(
+            inputs={Modality(doc["camera"]["modality"]): str(path)},
+            platform=case.platform,
+            overrides=overrides or {},
+        )
     )
     truth = read_sidecar(path.with_suffix(".json"))
     windows = report["windows"]
@@ -181,23 +187,28 @@ def score(case: Case, path: Path, doc: dict) -> dict:
     return out
 
 
+EVERY_FRAME = {"max_fps": 1000.0}  # the tracker on every frame, as before ego.max_fps
+COST_RUNS = {"off": {"enabled": False}, "every frame": EVERY_FRAME, "paced": {}}
+
+
 def cost(seconds: float, repeats: int = 3) -> dict:
-    """Ego-motion at 1080p: the whole ``analyze`` with it against without it (the
-    baseline, measured in the same run, alternating, median of ``repeats``), its stage
-    time, and ``EgoTracker.step`` alone per frame."""
+    """Ego-motion at 1080p: the whole ``analyze`` without it (the baseline), with it on
+    every frame and with it paced at ``ego.max_fps`` (the default), measured in the same
+    run, alternating, median of ``repeats``; the stage times of the default, and
+    ``EgoTracker.step`` alone per frame."""
     path = CACHE / "cost_trot_1080p.mp4"
     if not path.exists():
         simulate(Scenario(duration_s=seconds, distance_m=3.0, breathing="steady:14",
                           robot=RobotMotion("trot")), path)  # fmt: skip
-    walls: dict[bool, list[float]] = {True: [], False: []}
+    walls: dict[str, list[float]] = {k: [] for k in COST_RUNS}
     timing: dict = {}
     for _ in range(repeats):
-        for on in (False, True):
+        for name, ego in COST_RUNS.items():
             t0 = time.perf_counter()
             report, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot",
-                                        overrides={"ego": {"enabled": on}}))  # fmt: skip
-            walls[on].append(time.perf_counter() - t0)
-            if on:
+                                        overrides={"ego": ego}))  # fmt: skip
+            walls[name].append(time.perf_counter() - t0)
+            if name == "paced":
                 timing = report["timing"]
     tracker = EgoTracker()
     spent, n = 0.0, 0
@@ -205,15 +216,25 @@ def cost(seconds: float, repeats: int = 3) -> dict:
         t1 = time.perf_counter()
         tracker.step(f, [(800, 200, 1100, 1000)])
         spent, n = spent + time.perf_counter() - t1, n + 1
-    per_frame = spent / max(n, 1)
     return {
         "frames": n,
-        "wall_on_s": float(np.median(walls[True])),
-        "wall_off_s": float(np.median(walls[False])),
-        "ego_s": timing.get("egomotion_s", 0.0),
+        "wall_s": {k: float(np.median(v)) for k, v in walls.items()},
         "timing": timing,
-        "step_ms": 1e3 * per_frame,
+        "step_ms": 1e3 * spent / max(n, 1),
     }
+
+
+def paced_accuracy() -> tuple[dict, dict]:
+    """A 30 fps trot scored with the tracker paced at ``ego.max_fps`` and on every frame
+    (the baseline), on the same video."""
+    sc = Scenario(resolution=RESOLUTION, fps=30.0, duration_s=60.0, distance_m=3.0,
+                  breathing="steady:15", robot=RobotMotion("trot"), seed=4)  # fmt: skip
+    path = CACHE / "trot_RGB_3_m_30fps.mp4"
+    doc = json.loads(path.with_suffix(".json").read_text()) if path.exists() else None
+    if doc is None or doc["scenario"]["robot"] != asdict(sc.robot):
+        doc = simulate(sc, path)
+    case = Case("trot RGB 3 m, 30 fps", sc.robot)
+    return score(case, path, doc), score(case, path, doc, overrides={"ego": EVERY_FRAME})
 
 
 def commit_id() -> str:
@@ -289,16 +310,39 @@ def main() -> None:
                 f"first accepted window after the stop ends at {fmt(m['first_ok_after_stop_s'])} s."
             )
     if not args.quick:
+        paced, every = paced_accuracy()
+        lines += [
+            "",
+            "## The motion measured at 15 Hz on a 30 fps camera (`ego.max_fps`)",
+            "",
+            "The same 60 s SPOT trot (RGB, 3 m, 15 BPM, 640×360 at 30 fps), the tracker on "
+            "every frame (the baseline) and paced at `ego.max_fps` (15 Hz, the default: "
+            "every other frame carried on at its velocity):",
+            "",
+            "| tracker | windows | moving | accepted | within 2 BPM | rejected (reason: n) "
+            "| final RR (truth) | error |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for label, r in (("every frame", every), ("paced, 15 Hz", paced)):
+            reasons = ", ".join(f"{k}: {v}" for k, v in sorted(r["reasons"].items())) or "—"
+            lines.append(
+                f"| {label} | {r['windows']} | {r['moving']} | {r['accepted']} "
+                f"| {r['within']}/{r['accepted']} | {reasons} "
+                f"| {fmt(r['final'])} ({fmt(r['truth'])}) | {fmt(r['error'], '.2f')} |"
+            )
         c = cost(args.cost_seconds)
+        w = c["wall_s"]
+        ratio = {k: v / w["off"] for k, v in w.items()}
         lines += [
             "",
             "## Cost at 1080p30 (SPOT RGB, trotting)",
             "",
             f"`rrmon analyze` of {args.cost_seconds:g} s of simulated 1920×1080 at 30 fps, "
-            f"median of 3 alternating runs: {c['wall_on_s']:.2f} s with ego-motion, "
-            f"{c['wall_off_s']:.2f} s without (`ego.enabled: false`, the baseline of this "
-            f"run): **×{c['wall_on_s'] / c['wall_off_s']:.2f}** "
-            f"({100 * (c['wall_on_s'] / c['wall_off_s'] - 1):+.0f} %). Stages with it: "
+            f"median of 3 alternating runs: {w['off']:.2f} s without ego-motion "
+            f"(`ego.enabled: false`, the baseline of this run), {w['every frame']:.2f} s "
+            f"with it on every frame (**×{ratio['every frame']:.2f}**), {w['paced']:.2f} s "
+            f"paced at 15 Hz, the default (**×{ratio['paced']:.2f}**, "
+            f"{100 * (ratio['paced'] - 1):+.0f} %). Stages of the default: "
             + ", ".join(f"{k} {v:.2f}" for k, v in c["timing"].items())
             + f". `EgoTracker.step` alone on decoded 1080p frames: {c['step_ms']:.1f} ms per frame "
             "(a 320-px gray copy of the luma plane; the machine is shared, so times vary).",

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rrmon.egomotion import EgoTracker, decompose, similarity_matrix, trackable
+from rrmon.egomotion import EgoTracker, PacedTracker, decompose, similarity_matrix, trackable
 from rrmon.frames import ArrayFrame
 
 W, H = 640, 360
@@ -221,3 +221,23 @@ def test_shifted_blocks_read_the_moved_picture():
     motion.step(ArrayFrame(0.0, img))
     pos = motion.step(ArrayFrame(0.1, warped(img.astype(np.uint8), 0.0, 3.2, 0.0, 1.0)), (0, 3))
     assert np.median(pos) == pytest.approx(3.2, abs=0.15)
+
+
+def test_paced_tracker_measures_every_other_frame_and_carries_the_pose_between():
+    """At 30 fps and ``max_fps`` 15, half the frames are measured; a camera panning at a
+    steady 0.6 px per frame is measured within 0.1 px and carried on within 0.15 px (the
+    last measurement's error plus that of the step that gives the velocity)."""
+    img = texture()
+    inner = EgoTracker(width_px=320)
+    calls = []
+    step = inner.step
+    inner.step = lambda frame, people: calls.append(frame.t) or step(frame, people)
+    paced = PacedTracker(inner, max_fps=15.0)
+    for k in range(12):
+        t = k / 30.0
+        paced.step(ArrayFrame(t, warped(img, 0.6 * k, -0.3 * k, 0.0, 1.0)), [], t)
+        dx, dy, _, _ = decompose(paced.pose, CENTRE)
+        if k >= 2:  # two measured frames give the velocity
+            tol = 0.1 if k % 2 == 0 else 0.15
+            assert abs(dx - 0.6 * k) < tol and abs(dy + 0.3 * k) < tol, k
+    assert calls == [k / 30.0 for k in range(0, 12, 2)]

@@ -276,6 +276,13 @@ class EgoMotionConfig(_Strict):
     mask_margin: float = Field(
         default=0.25, ge=0.0, le=2.0, description="person box growth before the scene"
     )
+    max_fps: float = Field(
+        default=15.0,
+        ge=1.0,
+        le=1000.0,
+        description="the motion is measured at most this often; the frames between carry "
+        "it on at its last velocity (a 30 fps camera: every other frame)",
+    )
     moving_fraction: float = Field(
         default=5e-4,
         gt=0.0,

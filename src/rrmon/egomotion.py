@@ -366,6 +366,49 @@ class EgoTracker:
         return fit
 
 
+class PacedTracker:
+    """An ``EgoTracker`` stepped at most ``max_fps`` times a second.
+
+    A frame sooner than ``1/max_fps`` after the last measured one is not measured: its
+    ``pose`` is the last two measured poses carried on at their velocity (the fraction
+    of their step that its time is of theirs: shift, rotation and the scale's power),
+    and its ``last`` and ``measurable`` are the last measured frame's. The compensation
+    needs the camera's motion up to a trot's step harmonics (2–2.5 Hz), which 15 Hz
+    resolves, and a 30 fps camera then costs half; where the last two frames were not
+    both measured, the pose is held.
+    """
+
+    def __init__(self, tracker: EgoTracker, max_fps: float):
+        self.tracker = tracker
+        self.min_dt = 0.999 / max_fps
+        self.pose = np.eye(3)
+        self.last = Similarity()
+        self.measurable = False
+        self._at: tuple[float, np.ndarray, bool] | None = None  # the last measured frame
+        self._before: tuple[float, np.ndarray, bool] | None = None  # the one before it
+
+    def step(self, frame: Frame, people: list[Box], t: float) -> Similarity:
+        """Measure ``frame`` at time ``t`` (seconds), or carry the pose on to it."""
+        if self._at is not None and t - self._at[0] < self.min_dt:
+            self.pose = self._coast(t, frame.shape)
+            return self.last
+        m = self.tracker.step(frame, people)
+        self.pose, self.last, self.measurable = self.tracker.pose.copy(), m, self.tracker.measurable
+        self._before, self._at = self._at, (t, self.pose, m.ok and self.measurable)
+        return m
+
+    def _coast(self, t: float, shape: tuple[int, int]) -> np.ndarray:
+        assert self._at is not None
+        t1, p1, ok1 = self._at
+        if self._before is None or not (ok1 and self._before[2]) or t1 <= self._before[0]:
+            return p1.copy()
+        t0, p0, _ = self._before
+        f = (t - t1) / (t1 - t0)
+        centre = ((shape[1] - 1) / 2.0, (shape[0] - 1) / 2.0)
+        dx, dy, rot, s = decompose(p1 @ np.linalg.inv(p0), centre)
+        return similarity_matrix(f * dx, f * dy, f * rot, s**f, centre) @ p1
+
+
 @dataclass(frozen=True, slots=True)
 class EgoMotionSummary:
     """The camera's motion at one chest over a span of frames, for one window's gate.

@@ -36,7 +36,7 @@ import numpy as np
 
 from rrmon.aggregate import WindowLog
 from rrmon.config import Modality, Profile
-from rrmon.egomotion import EgoTracker, decompose, summarise
+from rrmon.egomotion import EgoTracker, PacedTracker, decompose, summarise
 from rrmon.extract import INTENSITY, MEASURES, MOTION, channel_for
 from rrmon.frames import Box, Frame, resized
 from rrmon.platform_motion import PlatformCheck, PlatformFeed, platform_check
@@ -205,7 +205,11 @@ class Engine:
         self._min_dt = 0.999 / profile.window.max_fps  # every other frame of 2 × max_fps
         self.on_sample: Callable[[float, np.ndarray], None] | None = None  # taps every row
         e = profile.ego
-        self.ego = EgoTracker(e.width_px, e.max_features, e.mask_margin) if e.enabled else None
+        self.ego = (
+            PacedTracker(EgoTracker(e.width_px, e.max_features, e.mask_margin), e.max_fps)
+            if e.enabled
+            else None
+        )
         self._anchors: dict[int, _Anchor] = {}  # by id() of each tracked subject
 
     @property
@@ -272,7 +276,7 @@ class Engine:
             if subject.roi is not None:
                 boxes.append(subject.roi)
         with self.timer.stage("egomotion"):
-            m = self.ego.step(frame, boxes)
+            m = self.ego.step(frame, boxes, t)
         return (m.ok, m.residual_px, m.precision_px) if self.ego.measurable else None
 
     def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
@@ -450,7 +454,11 @@ class Engine:
             w = WindowResult.rejected(k, start, end, reason, fps)
             return replace(w, person_id=subject.track_id)
         signals = subject.signals(np.asarray(series.x))
-        if self.ego is not None and subject.roi is not None and None not in series.ego:
+        unmeasured = None
+        if self.ego is not None and subject.roi is not None and None in series.ego:
+            assert self.shape is not None
+            unmeasured = self.shape[1]  # the chest's own fast motion stands witness
+        elif self.ego is not None and subject.roi is not None:
             assert self.shape is not None
             poses, ok, res, rem, followed, prec = zip(*series.ego, strict=True)
             h, wd = self.shape
@@ -475,6 +483,7 @@ class Engine:
             index=k,
             whole_trace=series.analysed == 0,
             platform=self._platform_check(subject, start, end),
+            unmeasured_width_px=unmeasured,
         )
         series.analysed += 1
         return replace(w, person_id=subject.track_id)

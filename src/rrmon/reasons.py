@@ -35,6 +35,7 @@ class Reason(StrEnum):
     BELOW_BAND = "below_band"  # breathing slower than the band: its harmonic is no rate
     SLOWER_MOTION = "slower_motion"  # a slower motion (sway, drift) outweighs the rate
     CAMERA_MOTION = "camera_motion"  # the camera moved the chest more than compensation removes
+    CHEST_MOTION = "chest_motion"  # the chest shook faster than breathing, camera unmeasured
     # why a verdict is "unknown" while the window keeps its rate (windows[].breathing_note)
     BELOW_DETECTION_LIMIT = "below_detection_limit"  # the weakest breathing would not show
     NO_SCALE = "no_scale"  # no keypoints give the subject's size: nothing to compare with

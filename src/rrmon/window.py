@@ -36,6 +36,7 @@ from rrmon.breathing import (
     reference_blocks,
     signal_to_noise,
 )
+from rrmon.chest_motion import fast_motion
 from rrmon.config import BreathingConfig, EgoMotionConfig, Modality, Profile, Thresholds
 from rrmon.egomotion import EgoMotionSummary
 from rrmon.extract import INTENSITY, MOTION, BlockSignals
@@ -202,6 +203,7 @@ class WindowResult:
     platform_angular_rate_dps: float | None = None
     platform_speed_mps: float | None = None
     platform_motion_px: float | None = None
+    chest_motion_px: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -251,6 +253,7 @@ class WindowResult:
             "platform_angular_rate_dps": rounded(self.platform_angular_rate_dps, 3),
             "platform_speed_mps": rounded(self.platform_speed_mps, 3),
             "platform_motion_px": rounded(self.platform_motion_px, 3),
+            "chest_motion_px": rounded(self.chest_motion_px, 3),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
@@ -339,6 +342,7 @@ def analyse_window(
     whole_trace: bool = True,
     motion: EgoMotionSummary | None = None,
     platform: PlatformCheck | None = None,
+    unmeasured_width_px: int | None = None,
 ) -> tuple[WindowResult, WindowHistory]:
     """Judge the window ``[start, end]`` and estimate its rate (paper §III-C…E).
 
@@ -370,6 +374,10 @@ def analyse_window(
         can only add "moving": a window it calls moving is compensated with the image's
         estimate where there is one, and gives no rate (``camera_motion``) where there
         is none.
+    unmeasured_width_px : the frame's width where the camera's motion was looked for
+        and could not be measured (``rrmon.egomotion.EgoTracker.measurable``), or None:
+        the chest's own fast motion then stands witness (``rrmon.chest_motion``), and a
+        window it calls moving gives no rate (``chest_motion``).
 
     Returns the window and the history for the next window.
 
@@ -533,6 +541,14 @@ def analyse_window(
         return with_motion(result, history, after, moves[measure], method.ego)
     if platform is not None and platform.moving:
         return camera_moved(result, history, after, blocked=True)
+    if unmeasured_width_px is not None and MOTION in raw:
+        fast = fast_motion(raw[MOTION][-n_win:], fps, method.band_bpm)
+        if fast is not None:
+            result = dataclasses.replace(result, chest_motion_px=fast.rms_px)
+            if fast.moving(method.ego.moving_fraction * unmeasured_width_px):
+                return camera_moved(
+                    result, history, after, blocked=True, reason=Reason.CHEST_MOTION, moving=None
+                )
     return result, after
 
 
@@ -716,21 +732,28 @@ def with_platform(result: WindowResult, check: PlatformCheck) -> WindowResult:
 
 
 def camera_moved(
-    result: WindowResult, before: WindowHistory, after: WindowHistory, blocked: bool
+    result: WindowResult,
+    before: WindowHistory,
+    after: WindowHistory,
+    blocked: bool,
+    reason: Reason = Reason.CAMERA_MOTION,
+    moving: bool | None = True,
 ) -> tuple[WindowResult, WindowHistory]:
     """A window the camera moved in, and the next history (see ``with_motion``); one that
-    is ``blocked`` gives no rate, and its reason is ``camera_motion``."""
-    reason = result.reason
-    if blocked or reason in _BREATHING_REASONS:
-        reason = Reason.CAMERA_MOTION
+    is ``blocked`` gives no rate, and its reason is ``reason``. ``moving`` is its
+    ``camera_moving``: None where the chest moved and nothing measured the camera
+    (``chest_motion``: the camera's or the body's motion)."""
+    why = result.reason
+    if blocked or why in _BREATHING_REASONS:
+        why = reason
     accepted = result.accepted and not blocked
     moved = dataclasses.replace(
         result,
-        camera_moving=True,
+        camera_moving=moving,
         accepted=accepted,
         rr_bpm=result.rr_bpm if accepted else None,
         harmonic_correction=result.harmonic_correction if accepted else "",
-        reason=reason,
+        reason=why,
         breathing=result.breathing if result.breathing == PRESENT and not blocked else UNKNOWN,
         events=(),
     )
