@@ -63,8 +63,8 @@ RESULTS = CACHE / "heldout-results"
 RELEASES_DIR = CACHE / "releases"
 PYTHON = Path(sys.executable)  # the venv that runs the benchmark runs every tree
 # The pinned releases, oldest first: f53eccf did best on the maintainers' held-out set
-# (issue 21), f7dbf97 is the last release.
-RELEASES = ("f53eccf", "f7dbf97")
+# (issue 21), f7dbf97 is the release issue 21 measured, 8312c14 the last one landed.
+RELEASES = ("f53eccf", "f7dbf97", "8312c14")
 WORKING = "working tree"
 FIRST_SEED = 21_000  # each split takes its seeds (randomize.split_of) from here on
 JOBS = 2

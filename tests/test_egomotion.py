@@ -235,9 +235,17 @@ def test_paced_tracker_measures_every_other_frame_and_carries_the_pose_between()
     paced = PacedTracker(inner, max_fps=15.0)
     for k in range(12):
         t = k / 30.0
-        paced.step(ArrayFrame(t, warped(img, 0.6 * k, -0.3 * k, 0.0, 1.0)), [], t)
+        paced.step(ArrayFrame(t, warped(img, 0.6 * k, -0.3 * k, 0.0, 1.0)), [], t, 1 / 30)
         dx, dy, _, _ = decompose(paced.pose, CENTRE)
         if k >= 2:  # two measured frames give the velocity
             tol = 0.1 if k % 2 == 0 else 0.15
             assert abs(dx - 0.6 * k) < tol and abs(dy + 0.3 * k) < tol, k
     assert calls == [k / 30.0 for k in range(0, 12, 2)]
+
+
+def test_paced_tracker_measures_every_frame_below_twice_its_rate():
+    """At 20 fps skipping a frame would leave 0.1 s between measurements: none is."""
+    img = texture()
+    paced = PacedTracker(EgoTracker(width_px=320), max_fps=15.0)
+    methods = [paced.step(ArrayFrame(k / 20, img), [], k / 20, 1 / 20).method for k in range(5)]
+    assert methods == ["reference"] + ["features"] * 4

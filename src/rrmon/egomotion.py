@@ -367,10 +367,12 @@ class EgoTracker:
 
 
 class PacedTracker:
-    """An ``EgoTracker`` stepped at most ``max_fps`` times a second.
+    """An ``EgoTracker`` stepped on as few frames as keep measured ones ``1/max_fps`` apart.
 
-    A frame sooner than ``1/max_fps`` after the last measured one is not measured: its
-    ``pose`` is the last two measured poses carried on at their velocity (the fraction
+    A frame is left unmeasured where the next one (a frame interval ``dt`` later) would
+    still lie within ``1/max_fps`` of the last measured one (30 fps: every other frame;
+    20 fps: every frame). Its ``pose`` is the last two measured poses carried on at
+    their velocity (the fraction
     of their step that its time is of theirs: shift, rotation and the scale's power),
     and its ``last`` and ``measurable`` are the last measured frame's. The compensation
     needs the camera's motion up to a trot's step harmonics (2–2.5 Hz), which 15 Hz
@@ -380,16 +382,17 @@ class PacedTracker:
 
     def __init__(self, tracker: EgoTracker, max_fps: float):
         self.tracker = tracker
-        self.min_dt = 0.999 / max_fps
+        self.max_dt = 1.001 / max_fps
         self.pose = np.eye(3)
         self.last = Similarity()
         self.measurable = False
         self._at: tuple[float, np.ndarray, bool] | None = None  # the last measured frame
         self._before: tuple[float, np.ndarray, bool] | None = None  # the one before it
 
-    def step(self, frame: Frame, people: list[Box], t: float) -> Similarity:
-        """Measure ``frame`` at time ``t`` (seconds), or carry the pose on to it."""
-        if self._at is not None and t - self._at[0] < self.min_dt:
+    def step(self, frame: Frame, people: list[Box], t: float, dt: float) -> Similarity:
+        """Measure ``frame`` at time ``t`` (seconds), or carry the pose on to it; ``dt``
+        is the frame interval."""
+        if self._at is not None and t + dt - self._at[0] <= self.max_dt:
             self.pose = self._coast(t, frame.shape)
             return self.last
         m = self.tracker.step(frame, people)

@@ -276,7 +276,7 @@ class Engine:
             if subject.roi is not None:
                 boxes.append(subject.roi)
         with self.timer.stage("egomotion"):
-            m = self.ego.step(frame, boxes, t)
+            m = self.ego.step(frame, boxes, t, self._frame_dt())
         return (m.ok, m.residual_px, m.precision_px) if self.ego.measurable else None
 
     def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
