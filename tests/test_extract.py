@@ -4,10 +4,19 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rrmon.config import SignalConfig
-from rrmon.extract import MIN_BLOCK_PX, BlockMotion, block_grid, chest_block_px, chest_grid
-from rrmon.frames import ArrayFrame
+from rrmon.extract import (
+    MIN_BLOCK_PX,
+    BlockMotion,
+    block_grid,
+    chest_block_px,
+    chest_grid,
+    shifted,
+)
+from rrmon.frames import ArrayFrame, YuvFrame
 from rrmon.rate import fft_rate
 
 
@@ -63,3 +72,29 @@ def test_below_the_smallest_block_neighbours_overlap_by_the_stated_fraction():
     grid = chest_grid(roi, (200, 200), SignalConfig(layout="adaptive"))
     assert chest_block_px(roi, 8, 20, "adaptive") == MIN_BLOCK_PX
     assert _max_overlap(grid) <= 1 - 3 / MIN_BLOCK_PX + 1e-9
+
+
+@given(
+    seed=st.integers(0, 2**16),
+    block=st.integers(1, 23),
+    moved=st.booleans(),
+    edge=st.booleans(),
+)
+@settings(max_examples=60, deadline=None)
+def test_decoded_frame_block_means_equal_the_mean_of_every_pixel(seed, block, moved, edge):
+    """The gather plans (4:2:0 chroma read once per sample with its multiplicity, from a
+    block's first row and column where its pixels run consecutively, as a grid moved by
+    the camera's motion does) give exactly the mean over all of a block's pixels of G."""
+    rng = np.random.default_rng(seed)
+    h, w = 181, 321
+    y = rng.integers(0, 256, (h, w), dtype=np.uint8)
+    u, v = (rng.integers(0, 256, ((h + 1) // 2, (w + 1) // 2), dtype=np.uint8) for _ in "uv")
+    x0, y0 = int(rng.integers(0, 250)), int(rng.integers(0, 120))
+    grid = block_grid((x0, y0, x0 + 60, y0 + 50), (h, w), 8, block)
+    if moved:
+        grid = shifted(grid, rng.integers(-9, 10, (grid.size, 2)))
+    rows = np.clip(grid.rows - 1, 0, h - 1) if edge else grid.rows  # clipped: not consecutive
+    got = YuvFrame(0.0, y, u, v).block_means("green", rows, grid.cols)
+    luma = (y[rows, grid.cols].mean(axis=(1, 2)) - 16.0) * 255.0 / 219.0
+    cb, cr = (p[rows // 2, grid.cols // 2].mean(axis=(1, 2)) - 128.0 for p in (u, v))
+    np.testing.assert_allclose(got, luma - 0.391762 * cb - 0.812968 * cr, atol=1e-9)

@@ -159,26 +159,59 @@ def _gather_plan(rows: np.ndarray, cols: np.ndarray, stride: int, chroma: bool) 
 
     A 4:2:0 chroma block reads each sample it was coded with 1, 2 or 4 times; gathering
     the distinct samples once with integer multiplicities gives the same integer sum
-    as gathering all ``rows // 2, cols // 2`` (about a third of the samples).
+    as gathering all ``rows // 2, cols // 2`` (about a third of the samples). Blocks of
+    consecutive rows and columns (every grid ``rrmon.extract`` lays out, and the same
+    moved by the camera's motion: a new grid for every shift) get theirs from their
+    first row and column alone (``_runs``).
     """
     key = (id(rows), id(cols), stride, chroma)
     plan = _PLANS.get(key)
     if plan is not None and plan.rows is rows and plan.cols is cols:
         return plan
     count = float(rows.shape[1] * cols.shape[2])
+    r, c = rows[:, :, 0], cols[:, 0, :]
+    wr = wc = None
+    if _consecutive(r) and _consecutive(c):
+        (r, wr), (c, wc) = _runs(r[:, 0], r.shape[1], chroma), _runs(c[:, 0], c.shape[1], chroma)
+    elif chroma:
+        (r, wr), (c, wc) = _distinct(r // 2), _distinct(c // 2)
     weight = None
-    r, c = (rows // 2, cols // 2) if chroma else (rows, cols)
-    if chroma:
-        rr, wr = _distinct(r[:, :, 0])
-        cc, wc = _distinct(c[:, 0, :])
-        if rr.shape[1] * cc.shape[1] < r.shape[1] * c.shape[2]:
-            r, c = rr[:, :, None], cc[:, None, :]
+    if wr is not None and wc is not None:
+        if r.shape[1] * c.shape[1] < count:
             weight = (wr[:, :, None] * wc[:, None, :]).astype(np.uint32)
-    plan = _Plan(rows, cols, (r * stride + c).astype(np.intp), weight, count)
+        else:  # no fewer distinct samples: gather all
+            r, c = rows[:, :, 0] // 2, cols[:, 0, :] // 2
+    index = (r[:, :, None] * stride + c[:, None, :]).astype(np.intp)
+    plan = _Plan(rows, cols, index, weight, count)
     if len(_PLANS) >= 16:
         _PLANS.clear()
     _PLANS[key] = plan
     return plan
+
+
+def _consecutive(idx: np.ndarray) -> bool:
+    """Whether each row of ``idx`` (n, b) counts up by one."""
+    return bool((np.diff(idx, axis=1) == 1).all())
+
+
+def _runs(first: np.ndarray, b: int, chroma: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """(n, m) indices and counts of runs of ``b`` pixels from ``first`` (n,): the pixels
+    themselves (counts None), or with ``chroma`` the half-resolution samples they read,
+    each with the number of its two pixels inside the run, padded with the run's last
+    sample at count 0 to ``b // 2 + 1`` samples (the most a run reads).
+
+    Examples
+    --------
+    >>> v, n = _runs(np.array([4, 5]), 4, chroma=True)
+    >>> v.tolist(), n.tolist()  # pixels 4-7 read samples 2, 3; pixels 5-8 read 2, 3, 4
+    ([[2, 3, 3], [2, 3, 4]], [[2, 2, 0], [1, 2, 1]])
+    """
+    if not chroma:
+        return first[:, None] + np.arange(b)[None, :], None
+    end = first + b - 1
+    sample = first[:, None] // 2 + np.arange(b // 2 + 1)[None, :]
+    inside = np.minimum(end[:, None], 2 * sample + 1) - np.maximum(first[:, None], 2 * sample)
+    return np.minimum(sample, end[:, None] // 2), np.clip(inside + 1, 0, 2)
 
 
 def _distinct(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
