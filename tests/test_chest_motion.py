@@ -9,6 +9,7 @@ import pytest
 from rrmon.chest_motion import fast_motion
 from rrmon.config import Modality, load_profile
 from rrmon.extract import INTENSITY, MOTION, BlockSignals
+from rrmon.platform_motion import PlatformCheck
 from rrmon.window import WindowMethod, analyse_window
 
 FS, N = 10.0, 64
@@ -67,7 +68,7 @@ def test_too_slow_a_camera_has_no_witness():
     assert fast_motion(blocks(gait(1.0), 0.02)[::3], FS / 3, BAND) is None
 
 
-def _window(unmeasured):
+def _window(unmeasured, platform=None):
     """An intensity rhythm at 12 BPM that the window accepts, while the chest's
     displacement shakes at a trot's 2 Hz by 0.5 px."""
     method = WindowMethod.from_profile(load_profile(), Modality.NIR)
@@ -76,7 +77,13 @@ def _window(unmeasured):
     motion = blocks(gait(0.5), 0.01)
     signals = {INTENSITY: BlockSignals(inten), MOTION: BlockSignals(motion)}
     w, _ = analyse_window(
-        t, signals, start=10.0, end=25.0, method=method, unmeasured_width_px=unmeasured
+        t,
+        signals,
+        start=10.0,
+        end=25.0,
+        method=method,
+        unmeasured_width_px=unmeasured,
+        platform=platform,
     )
     return w
 
@@ -93,3 +100,10 @@ def test_without_the_witness_the_same_window_is_a_confident_rate():
     off), the same window gives the intensity's rate."""
     w = _window(unmeasured=None)
     assert w.accepted and w.chest_motion_px is None
+
+
+def test_a_robot_that_says_it_held_still_keeps_the_rate_of_a_shaking_chest():
+    """Its IMU saw no motion: the chest's fast motion is the body's own (shivering)."""
+    still = PlatformCheck(moving=False, motion_px=0.01, angular_rate_dps=0.1, speed_mps=None)
+    w = _window(unmeasured=WIDTH, platform=still)
+    assert w.accepted and w.reason == "" and w.camera_moving is False

@@ -377,7 +377,8 @@ def analyse_window(
     unmeasured_width_px : the frame's width where the camera's motion was looked for
         and could not be measured (``rrmon.egomotion.EgoTracker.measurable``), or None:
         the chest's own fast motion then stands witness (``rrmon.chest_motion``), and a
-        window it calls moving gives no rate (``chest_motion``).
+        window it calls moving gives no rate (``chest_motion``), unless ``platform``
+        says the robot held still.
 
     Returns the window and the history for the next window.
 
@@ -541,7 +542,9 @@ def analyse_window(
         return with_motion(result, history, after, moves[measure], method.ego)
     if platform is not None and platform.moving:
         return camera_moved(result, history, after, blocked=True)
-    if unmeasured_width_px is not None and MOTION in raw:
+    if unmeasured_width_px is not None and MOTION in raw and platform is None:
+        # where the robot's own motion was read and held still, a fast chest motion is
+        # the body's (a shivering casualty), and breathing can still be read beside it
         fast = fast_motion(raw[MOTION][-n_win:], fps, method.band_bpm)
         if fast is not None:
             result = dataclasses.replace(result, chest_motion_px=fast.rms_px)
