@@ -107,3 +107,20 @@ def test_a_robot_that_says_it_held_still_keeps_the_rate_of_a_shaking_chest():
     still = PlatformCheck(moving=False, motion_px=0.01, angular_rate_dps=0.1, speed_mps=None)
     w = _window(unmeasured=WIDTH, platform=still)
     assert w.accepted and w.reason == "" and w.camera_moving is False
+
+
+def test_a_view_whose_background_shakes_as_much_is_compression_not_motion():
+    """A compressed, noisy view moves every block along the encoder's motion vectors: the
+    chest's fast motion counts only beyond three times the background's."""
+    common = gait(0.4, 2.7)
+    m = fast_motion(blocks(common, 0.02), FS, BAND, background=blocks(common, 0.02, seed=5))
+    assert m is not None and m.background_px == pytest.approx(0.4, abs=0.05)
+    assert not m.moving(THRESHOLD)
+    bare = blocks(gait(0.03, 2.7), 0.02, seed=5)  # the dark room's bare wall
+    assert fast_motion(blocks(common, 0.02), FS, BAND, background=bare).moving(THRESHOLD)
+
+
+def test_a_small_frame_still_asks_for_a_third_of_a_pixel():
+    """At 128 px the width's share is 0.064 px, below what compression alone makes."""
+    m = fast_motion(blocks(gait(0.12, 3.3), 0.02), FS, BAND)
+    assert m is not None and not m.moving(5e-4 * 128)

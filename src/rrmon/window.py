@@ -545,7 +545,10 @@ def analyse_window(
     if unmeasured_width_px is not None and MOTION in raw and platform is None:
         # where the robot's own motion was read and held still, a fast chest motion is
         # the body's (a shivering casualty), and breathing can still be read beside it
-        fast = fast_motion(raw[MOTION][-n_win:], fps, method.band_bpm)
+        bm = back[MOTION]
+        fast = fast_motion(
+            raw[MOTION][-n_win:], fps, method.band_bpm, None if bm is None else bm[-n_win:]
+        )
         if fast is not None:
             result = dataclasses.replace(result, chest_motion_px=fast.rms_px)
             if fast.moving(method.ego.moving_fraction * unmeasured_width_px):
