@@ -49,6 +49,24 @@ def test_trotting_robot_gives_the_rate_or_camera_motion(tmp_path):
     assert report["rr_bpm"] is not None and abs(report["rr_bpm"] - rr) <= 1.5
 
 
+def test_trot_in_a_dark_bare_room_gives_no_wrong_rate(tmp_path):
+    """NIR in a dark room: no corners above the noise, so the camera's motion is not
+    measurable, and the chest's own fast motion says the picture moved
+    (rrmon.chest_motion): no rate, never `absent` (5 of 9 windows were 3-6 BPM wrong)."""
+    kw = dict(modality=Modality.NIR, environment="indoor-dark", seed=2)
+    path, truth = _video(
+        tmp_path, "nir", distance_m=3.0, breathing="steady:15", robot=RobotMotion("trot"), **kw
+    )
+    report, _ = analyze(Request(inputs={Modality.NIR: str(path)}, platform="spot"))
+    windows = report["windows"]
+    assert all(w["camera_moving"] is None for w in windows)  # not measurable
+    rr = truth["expected_rr_bpm"]
+    assert not any(w["accepted"] and abs(w["rr_bpm"] - rr) > 2.0 for w in windows)
+    assert all(w["breathing"] != "absent" for w in windows)
+    assert sum(w["reason"] == "chest_motion" for w in windows) >= len(windows) - 1
+    assert all(w["chest_motion_px"] > 0.32 for w in windows if w["reason"] == "chest_motion")
+
+
 def test_still_person_during_an_approach_gives_no_rate(tmp_path):
     # once the approach stops, the still person's postural sway is slower than any rate
     # the band-pass makes of it (rrmon.rate.slower_dominant)
