@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from rrmon.egomotion import (
-    RETRY_STEPS,
     EgoTracker,
     PacedTracker,
     decompose,
@@ -256,20 +255,3 @@ def test_paced_tracker_measures_every_frame_below_twice_its_rate():
     paced = PacedTracker(EgoTracker(width_px=320), max_fps=15.0)
     methods = [paced.step(ArrayFrame(k / 20, img), [], k / 20, 1 / 20).method for k in range(5)]
     assert methods == ["reference"] + ["features"] * 4
-
-
-def test_a_bare_scene_is_searched_again_only_every_few_steps():
-    """Noise alone holds no corners above the noise: the tracker searches for corners on
-    one frame in ``RETRY_STEPS``, and measures within that many once the scene has some."""
-    rng = np.random.default_rng(3)
-    tracker = EgoTracker(width_px=320)
-    searches = []
-    rekey = tracker._rekey
-    tracker._rekey = lambda *a: searches.append(1) or rekey(*a)
-    for k in range(3 * RETRY_STEPS):
-        flat = np.clip(128 + rng.normal(0, 4, (H, W)), 0, 255).astype(np.uint8)
-        assert not tracker.step(ArrayFrame(k / 10, flat), []).ok and not tracker.measurable
-    assert len(searches) == 3
-    img = texture()
-    ok = [tracker.step(ArrayFrame(1 + k / 10, img), []).ok for k in range(RETRY_STEPS + 1)]
-    assert ok[-1] and tracker.measurable

@@ -57,9 +57,6 @@ REKEY_KEEP = 0.5  # ... or when fewer than this share of the key's corners still
 # consensus (6 of 50 on a still, noisy NIR wall, turning it by 4°) is a coincidence
 CONSENSUS = 0.5
 MIN_SCENE = 0.25  # share of the frame outside the people below which nothing is measured
-# a scene without enough corners above the noise is searched again only every this many
-# steps: a search (corners and their noise test) costs more than tracking them
-RETRY_STEPS = 4
 LK_WINDOW, LK_LEVELS = (11, 11), 2  # Lucas–Kanade window (small px) and pyramid levels
 FEATURES, REFERENCE, NONE = "features", "reference", "none"
 # Immerkær's (1996) noise-estimation kernel: the difference of two Laplacians, blind to
@@ -287,7 +284,6 @@ class EgoTracker:
         self._guess: np.ndarray | None = None  # the last tracked positions of the key's corners
         self._centre = (0.0, 0.0)
         self._scale = 1.0
-        self._wait = 0  # steps left before an unmeasurable scene is searched again
 
     def step(self, frame: Frame, people: list[Box]) -> Similarity:
         """Measure the motion from the previous frame to ``frame``; ``people`` are boxes to
@@ -296,12 +292,7 @@ class EgoTracker:
         and becomes the next key frame. A frame is not ``measurable`` where less than
         ``MIN_SCENE`` of it lies outside the people, or where the key frame holds fewer
         than ``MIN_FEATURES`` corners above the noise: the next one that is starts a new
-        reference. Where a search found too few corners, the next ``RETRY_STEPS`` − 1
-        frames are not searched (not measurable)."""
-        if self._wait > 0:
-            self._wait -= 1
-            self.measurable, self.last = False, Similarity()
-            return self.last
+        reference."""
         gray, scale = small_gray(frame, self.width_px)
         mask = scene_mask(gray.shape, people, scale, self.margin)
         if float(np.mean(mask > 0)) < MIN_SCENE:
@@ -313,7 +304,6 @@ class EgoTracker:
             self._centre, self._scale = ((w - 1) / 2.0, (h - 1) / 2.0), scale
             self._rekey(gray, mask, self.pose)
             self.measurable = self._enough()
-            self._wait = 0 if self.measurable else RETRY_STEPS - 1
             self.last = Similarity(method=REFERENCE if self.measurable else NONE)
             return self.last
         rel = self._measure(gray, mask)  # key → current
