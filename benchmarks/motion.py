@@ -9,9 +9,12 @@ still-camera twin (the same scene and seed, ``--robot-motion none``):
   at night) at 3 m, and in NIR (indoors, dark) and thermal at 3 m;
 * an approach from 6 to 3 m at 0.5 m/s, then standing still;
 * a wheeled robot (Husky) driving at 2 m;
+* SPOT stepping 0.3 m side to side at 3 m with its camera kept on the subject, the
+  background 3 m behind the subject sliding by parallax (the one motion the scene's
+  motion does not explain at the chest);
 * the paper's protocol (normal, 20 s breath-hold, deep) while trotting at 3 m;
-* a still person (a breath-hold for the whole video) while trotting and during an
-  approach: no rate may come out, and never ``absent`` while the camera moves.
+* a still person (a breath-hold for the whole video) while trotting, during an
+  approach and stepping sideways: no rate may come out, and never ``absent`` while the camera moves.
 
 Per video: the windows accepted, those within 2 BPM of the truth (the per-second truth
 over the window), the rejected ones by reason, the windows more than half inside a hold
@@ -100,6 +103,11 @@ def cases(quick: bool) -> list[Case]:
             platform="husky",
         ),  # fmt: skip
         Case(
+            "sidestep RGB 3 m (parallax)",
+            RobotMotion("sidestep"),
+            dict(distance_m=3.0, breathing="steady:15", seed=4),
+        ),  # fmt: skip
+        Case(
             "protocol while trotting 3 m",
             trot,
             dict(distance_m=3.0, breathing="paper"),
@@ -115,6 +123,12 @@ def cases(quick: bool) -> list[Case]:
             "still person, approach 6→3 m",
             approach,
             dict(distance_m=6.0, breathing="steady:14+hold:0.5-44.5"),
+            duration_s=45.0,
+        ),  # fmt: skip
+        Case(
+            "still person, sidestep 3 m",
+            RobotMotion("sidestep"),
+            dict(distance_m=3.0, breathing="steady:14+hold:0.5-44.5", seed=4),
             duration_s=45.0,
         ),  # fmt: skip
     ]

@@ -92,6 +92,40 @@ def test_camera_path_truth():
     assert np.all(app.dx[~app.moving & (t > 5)] == 0.0)
 
 
+def test_sidestep_truth_is_parallax():
+    """A sidestep moves the scene by the gait plus the parallax slide
+    ``focal·x·(1/d − 1/(d + background))`` and the people by the gait alone."""
+    t = np.arange(0, 60, 0.05)
+    robot = RobotMotion("sidestep", sidestep_m=0.3, background_m=3.0, pan_period_s=30.0)
+    side = camera_path(robot, "spot", t, 500.0, 3.0, seed=1)
+    trot = camera_path(RobotMotion("trot"), "spot", t, 500.0, 3.0, seed=1)
+    assert side.subject_dx is not None and trot.subject_dx is None
+    assert np.ptp(side.subject_dx) == pytest.approx(2 * 500.0 * 0.3 * (1 / 3 - 1 / 6), rel=1e-3)
+    np.testing.assert_allclose(side.dx + side.subject_dx, trot.dx, atol=1e-9)
+    np.testing.assert_allclose(side.dy, trot.dy, atol=1e-9)
+    assert side.moving.all() and "subject_dx_px" in side.to_dict()
+
+
+def test_sidestep_parallax_gives_no_wrong_rate(tmp_path):
+    """The scene slides behind a subject who stays put in the image (the camera model
+    does not explain the chest there): every window a rate within 2 BPM or a reason,
+    never `absent` while the camera moves."""
+    robot = RobotMotion("sidestep")
+    path, truth = _video(tmp_path, "side", distance_m=3.0, breathing="steady:15", robot=robot,
+                         seed=4)  # fmt: skip
+    slide = np.ptp(truth["robot_motion"]["frames"]["subject_dx_px"])
+    assert slide > 30.0  # more than a block and a half
+    report = _report(path)
+    rr = truth["expected_rr_bpm"]
+    windows = report["windows"]
+    assert all(w["camera_moving"] for w in windows)
+    assert all(w["breathing"] != "absent" for w in windows)
+    for w in windows:
+        assert (w["accepted"] and abs(w["rr_bpm"] - rr) <= 2.0) or (
+            not w["accepted"] and w["reason"]
+        )
+
+
 def test_profile_has_the_ego_motion_settings():
     ego = load_profile("spot").ego
     assert ego.enabled and 0 < ego.moving_fraction < 0.01 and ego.max_explained == 0.9
@@ -135,6 +169,10 @@ def test_robot_motion_options_are_checked(tmp_path):
         Scenario(distance_m=3.0, robot=RobotMotion("approach", approach_to_m=4.0)).validated()
     with pytest.raises(UsageError, match="robot-motion"):
         Scenario(robot=RobotMotion("hop")).validated()
+    with pytest.raises(UsageError, match="--sidestep"):
+        Scenario(robot=RobotMotion("sidestep", sidestep_m=0.0)).validated()
+    with pytest.raises(UsageError, match="--background-behind"):
+        Scenario(robot=RobotMotion("sidestep", background_m=0.1)).validated()
     # the CLI's option reaches the sidecar
     import subprocess
     import sys

@@ -7,9 +7,11 @@ per-person lists say otherwise (``--person-rates 10,18,28`` or
 ``--person-poses standing,seated,lying``; an empty entry, ``2,,6``, is drawn). A
 list alone sets the number of people.
 
-``--robot-motion trot|approach|wheeled|pan|none`` moves the camera as the robot does
-(``rrmon.simulate.robot``; ``--approach-to``, ``--approach-start``, ``--robot-speed``
-for an approach); the per-frame truth goes to the sidecar's ``robot_motion``.
+``--robot-motion trot|approach|wheeled|pan|sidestep|none`` moves the camera as the robot
+does (``rrmon.simulate.robot``; ``--approach-to``, ``--approach-start``, ``--robot-speed``
+for an approach; ``--sidestep`` and ``--background-behind`` for a sidestep, whose
+background slides against the subject by parallax); the per-frame truth goes to the
+sidecar's ``robot_motion``.
 """
 
 from __future__ import annotations
@@ -149,12 +151,16 @@ def simulate_command(
         None, help="pose of each person, e.g. standing,seated,lying"
     ),
     robot_motion: str = typer.Option(
-        "none", help="the robot's own motion: none | trot | approach | wheeled | pan"
+        "none", help="the robot's own motion: none | trot | approach | wheeled | pan | sidestep"
     ),
     approach_to: float = typer.Option(3.0, help="approach: the distance it stops at (m)"),
     approach_start: float = typer.Option(10.0, help="approach: the second it sets off"),
     robot_speed: float | None = typer.Option(
         None, help="approach: speed in m/s (default: the platform's)"
+    ),
+    sidestep: float = typer.Option(0.3, help="sidestep: how far the robot shifts either way (m)"),
+    background_behind: float = typer.Option(
+        3.0, help="sidestep: the background's distance behind the subject (m; parallax)"
     ),
 ) -> None:
     """Render breathing people as seen by a robot camera; truth goes to OUT.json."""
@@ -181,7 +187,14 @@ def simulate_command(
         head=head,
         cover=cover,
         sway=sway,
-        robot=RobotMotion(robot_motion.strip().lower(), approach_to, approach_start, robot_speed),
+        robot=RobotMotion(
+            robot_motion.strip().lower(),
+            approach_to,
+            approach_start,
+            robot_speed,
+            sidestep_m=sidestep,
+            background_m=background_behind,
+        ),
     )
     inputs = [person, breathing.removeprefix("file:") if breathing.startswith("file:") else None]
     if modalities is not None:

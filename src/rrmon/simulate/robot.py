@@ -19,9 +19,17 @@ rotation, zoom), applied to the whole rendered frame (``Renderer.render(warp=...
   ``vibration_rad`` (5–30 Hz) and a slow heading wander.
 * ``pan``: the camera turns slowly side to side and up and down (``pan_deg``,
   ``tilt_deg``, period ``pan_period_s``), as a pan-tilt unit scanning a scene.
+* ``sidestep``: the robot shifts its stance side to side in front of the subject
+  (``sidestep_m`` either way over ``pan_period_s``, with its gait's motion) and keeps
+  its camera turned on the subject, so the subject stays put in the image while the
+  background, ``background_m`` behind the subject, slides by parallax:
+  ``focal · x(t) · (1/d − 1/(d + background_m))`` pixels. The one motion here that the
+  scene's motion does not explain at the subject (``CameraPath.subject_dx``).
 
-Limits of the model, stated plainly: the scene is a plane (no parallax between the
-subject and the background: the whole frame moves as one), and an approach is the view
+Limits of the model, stated plainly: apart from ``sidestep`` the scene is a plane (no
+parallax between the subject and the background: the whole frame moves as one); in a
+``sidestep`` every person stands at the subject's distance, and the background is a
+plane; an approach is the view
 from where it ends (``approach_to_m``) zoomed out by ``approach_to_m / d(t)`` before
 (the far frames lose detail as a far view does, the frame's uncovered edge repeats its
 last pixels); the person's own breathing and sway are rendered at that distance and
@@ -42,7 +50,7 @@ import numpy as np
 
 from rrmon.errors import UsageError
 
-KINDS = ("none", "trot", "approach", "wheeled", "pan")
+KINDS = ("none", "trot", "approach", "wheeled", "pan", "sidestep")
 JOLT_HZ = 12.0  # ring of a footfall jolt through the body and camera mount (assumed)
 JOLT_DECAY_S = 0.04  # its decay time (assumed)
 WANDER_BAND_HZ = (0.1, 0.6)  # heading corrections of the stance controller (assumed)
@@ -93,6 +101,8 @@ class RobotMotion:
     pan_deg: float = 4.0
     tilt_deg: float = 1.5
     pan_period_s: float = 30.0
+    sidestep_m: float = 0.3
+    background_m: float = 3.0
 
     def validated(self, distance_m: float, platform: str) -> RobotMotion:
         """This motion, checked against the scene; raises ``UsageError``."""
@@ -108,6 +118,10 @@ class RobotMotion:
                 f"--approach-to must be at least 2 m and nearer than --distance "
                 f"({distance_m:g} m), got {self.approach_to_m:g}"
             )
+        if not 0.0 < self.sidestep_m <= 2.0:
+            raise UsageError(f"--sidestep must be above 0 and at most 2 m, got {self.sidestep_m:g}")
+        if not 0.5 <= self.background_m <= 50.0:
+            raise UsageError(f"--background-behind must be 0.5–50 m, got {self.background_m:g}")
         if self.speed_m_s is not None and not 0.05 <= self.speed_m_s <= 3.0:
             raise UsageError(f"--robot-speed must be 0.05–3 m/s, got {self.speed_m_s:g}")
         return self
@@ -119,7 +133,9 @@ class CameraPath:
 
     ``dx``, ``dy`` pixels, ``rotation_deg`` and ``scale`` (n,) of the similarity about the
     image centre that takes the still view to frame *i*'s; ``distance_m`` (n,) the
-    subject's distance; ``moving`` (n,) whether the robot walks, drives or turns.
+    subject's distance; ``moving`` (n,) whether the robot walks, drives or turns;
+    ``subject_dx`` (n,) the people's own shift in the still view against the scene's
+    motion (parallax, ``sidestep``; None: they move with the scene).
     """
 
     dx: np.ndarray
@@ -128,6 +144,7 @@ class CameraPath:
     scale: np.ndarray
     distance_m: np.ndarray
     moving: np.ndarray
+    subject_dx: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """The sidecar's per-frame truth (``robot_motion.frames``)."""
@@ -139,7 +156,7 @@ class CameraPath:
             "scale": r(self.scale, 5),
             "distance_m": r(self.distance_m, 3),
             "moving": [bool(v) for v in self.moving],
-        }
+        } | ({} if self.subject_dx is None else {"subject_dx_px": r(self.subject_dx, 3)})
 
 
 def _smooth_noise(times: np.ndarray, band: tuple[float, float], rms: float, rng) -> np.ndarray:
@@ -175,6 +192,15 @@ def _trot(times: np.ndarray, gait: Gait, focal_px: float, distance: np.ndarray, 
     return dx, dy, roll
 
 
+def _gait(times: np.ndarray, gait: Gait, focal_px: float, distance: np.ndarray, rng):
+    """(dx, dy, roll_deg) of the platform walking (a trot) or driving (its vibration)."""
+    if gait.legged:
+        return _trot(times, gait, focal_px, distance, rng)
+    dx = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+    dy = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
+    return dx, dy, np.zeros(times.size)
+
+
 def camera_path(
     motion: RobotMotion,
     platform: str,
@@ -205,18 +231,18 @@ def camera_path(
         return CameraPath(dx, dy, roll, ones, distance, np.ones(n, bool))
     moving = np.ones(n, bool)
     scale = ones
+    if motion.kind == "sidestep":
+        x = motion.sidestep_m * np.sin(2.0 * math.pi * times / motion.pan_period_s)
+        slide = focal_px * x * (1.0 / distance_m - 1.0 / (distance_m + motion.background_m))
+        dx, dy, roll = _gait(times, gait, focal_px, distance, rng)
+        return CameraPath(dx + slide, dy, roll, ones, distance, moving, subject_dx=-slide)
     if motion.kind == "approach":
         speed = motion.speed_m_s or gait.speed_m_s
         travel = np.clip((times - motion.approach_start_s) * speed, 0.0, None)
         distance = np.maximum(distance_m - travel, motion.approach_to_m)
         moving = (times >= motion.approach_start_s) & (distance > motion.approach_to_m)
         scale = distance_m / distance
-    if gait.legged:
-        dx, dy, roll = _trot(times, gait, focal_px, distance, rng)
-    else:
-        dx = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
-        dy = focal_px * _smooth_noise(times, (5.0, 30.0), gait.vibration_rad, rng)
-        roll = zeros
+    dx, dy, roll = _gait(times, gait, focal_px, distance, rng)
     if motion.kind == "approach":
         dx, dy, roll = dx * moving, dy * moving, roll * moving
     return CameraPath(dx, dy, roll, scale, distance, moving)

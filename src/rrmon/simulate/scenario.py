@@ -243,20 +243,22 @@ def _render(
     )
     gain = gain * illumination_drift(times, scenario.seed)
     shake = exposed_shake(times, exposure, camera.focal_px, camera.quadruped, scenario.seed)
+    path = camera_path(
+        scenario.robot, camera.platform, times, camera.focal_px, scenario.distance_m, scenario.seed
+    )
     rises, sways, reach = [], [], []
     for a in drawn:
         cardiac, sway_x, sway_y = a.motion.at(times)
         rise = a.breath.at(times) + cardiac
         px_mm = camera.focal_px / a.placement.distance_m * 1e-3
         sway = np.stack([sway_x * px_mm, -sway_y * px_mm], axis=1)
+        if path.subject_dx is not None:  # parallax: the people against the scene's motion
+            sway[:, 0] += path.subject_dx
         flow_max = float(np.abs(a.placement.flow).max()) if a.placement.flow is not None else 0.0
         per_mm = max(a.placement.px_per_mm, flow_max) * 1.5
         rises.append(rise)
         sways.append(sway)
         reach.append(float(np.abs(rise).max()) * per_mm + float(np.abs(sway).max()) + 1.0)
-    path = camera_path(
-        scenario.robot, camera.platform, times, camera.focal_px, scenario.distance_m, scenario.seed
-    )
     zoom = shown.distance_m / scenario.distance_m  # the rendered view against the first
     warps = (
         None if scenario.robot.kind == "none" else _warps(path, zoom, camera.width, camera.height)
