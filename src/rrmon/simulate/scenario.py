@@ -28,7 +28,8 @@ Sidecar (``OUT.json``), all coordinates in frame pixels (x0, y0, x1, y1 exclusiv
 * ``robot_motion`` (with ``Scenario.robot`` other than ``none``): the kind, platform,
   its figures (``rrmon.simulate.robot.Gait``) and the per-frame truth ``frames``
   (``dx_px``, ``dy_px``, ``rotation_deg``, ``scale`` against the first frame,
-  ``distance_m``, ``moving``); the geometry above is that of the rendered still view,
+  ``distance_m``, ``moving``, and for a sidestep ``subject_dx_px``, the people's shift
+  against the scene's); the geometry above is that of the rendered still view,
   which frame *i* shows moved by its motion: for an approach, the view where it ends
   (``approach_to_m``; the frames before are that view zoomed out by ``distance_m(t)``).
 """
