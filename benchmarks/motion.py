@@ -14,7 +14,8 @@ still-camera twin (the same scene and seed, ``--robot-motion none``):
   motion does not explain at the chest);
 * the paper's protocol (normal, 20 s breath-hold, deep) while trotting at 3 m;
 * a still person (a breath-hold for the whole video) while trotting, during an
-  approach and stepping sideways: no rate may come out, and never ``absent`` while the camera moves.
+  approach and stepping sideways: no rate may come out, and never ``absent`` while the
+  camera moves.
 
 Per video: the windows accepted, those within 2 BPM of the truth (the per-second truth
 over the window), the rejected ones by reason, the windows more than half inside a hold

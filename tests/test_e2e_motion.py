@@ -111,8 +111,8 @@ def test_sidestep_parallax_gives_no_wrong_rate(tmp_path):
     does not explain the chest there): every window a rate within 2 BPM or a reason,
     never `absent` while the camera moves."""
     robot = RobotMotion("sidestep")
-    path, truth = _video(tmp_path, "side", distance_m=3.0, breathing="steady:15", robot=robot,
-                         seed=4)  # fmt: skip
+    kw = dict(distance_m=3.0, breathing="steady:15", robot=robot, seed=4)
+    path, truth = _video(tmp_path, "side", **kw)
     slide = np.ptp(truth["robot_motion"]["frames"]["subject_dx_px"])
     assert slide > 30.0  # more than a block and a half
     report = _report(path)

@@ -29,10 +29,9 @@ rotation, zoom), applied to the whole rendered frame (``Renderer.render(warp=...
 Limits of the model, stated plainly: apart from ``sidestep`` the scene is a plane (no
 parallax between the subject and the background: the whole frame moves as one); in a
 ``sidestep`` every person stands at the subject's distance, and the background is a
-plane; an approach is the view
-from where it ends (``approach_to_m``) zoomed out by ``approach_to_m / d(t)`` before
-(the far frames lose detail as a far view does, the frame's uncovered edge repeats its
-last pixels); the person's own breathing and sway are rendered at that distance and
+plane; an approach is the view from where it ends (``approach_to_m``) zoomed out by
+``approach_to_m / d(t)`` before (the far frames lose detail as a far view does, the
+frame's uncovered edge repeats its last pixels); the person's own breathing and sway are rendered at that distance and
 scaled with the frame. Platform figures: SPOT's top speed 1.6 m/s (Boston Dynamics'
 Spot specification sheet), Vision 60's 3 m/s (Ghost Robotics' specification) and Husky's 1.0 m/s
 (Clearpath Robotics' Husky datasheet) are published; the step frequency of a trot
@@ -118,9 +117,9 @@ class RobotMotion:
                 f"--approach-to must be at least 2 m and nearer than --distance "
                 f"({distance_m:g} m), got {self.approach_to_m:g}"
             )
-        if not 0.0 < self.sidestep_m <= 2.0:
+        if self.kind == "sidestep" and not 0.0 < self.sidestep_m <= 2.0:
             raise UsageError(f"--sidestep must be above 0 and at most 2 m, got {self.sidestep_m:g}")
-        if not 0.5 <= self.background_m <= 50.0:
+        if self.kind == "sidestep" and not 0.5 <= self.background_m <= 50.0:
             raise UsageError(f"--background-behind must be 0.5–50 m, got {self.background_m:g}")
         if self.speed_m_s is not None and not 0.05 <= self.speed_m_s <= 3.0:
             raise UsageError(f"--robot-speed must be 0.05–3 m/s, got {self.speed_m_s:g}")
