@@ -31,10 +31,11 @@ parallax between the subject and the background: the whole frame moves as one); 
 ``sidestep`` every person stands at the subject's distance, and the background is a
 plane; an approach is the view from where it ends (``approach_to_m``) zoomed out by
 ``approach_to_m / d(t)`` before (the far frames lose detail as a far view does, the
-frame's uncovered edge repeats its last pixels); the person's own breathing and sway are rendered at that distance and
-scaled with the frame. Platform figures: SPOT's top speed 1.6 m/s (Boston Dynamics'
-Spot specification sheet), Vision 60's 3 m/s (Ghost Robotics' specification) and Husky's 1.0 m/s
-(Clearpath Robotics' Husky datasheet) are published; the step frequency of a trot
+frame's uncovered edge repeats its last pixels); the person's own breathing and sway
+are rendered at that distance and scaled with the frame. Platform figures: SPOT's top
+speed 1.6 m/s (Boston Dynamics' Spot specification sheet), Vision 60's 3 m/s (Ghost
+Robotics' specification) and Husky's 1.0 m/s (Clearpath Robotics' Husky datasheet) are
+published; the step frequency of a trot
 (~2 Hz for SPOT, from published gait observations of medium quadrupeds and SPOT
 videos), the bob, roll, jolt and wander amplitudes are assumptions of plausible order,
 not measurements of these robots.
