@@ -194,6 +194,33 @@ def test_breathing_under_gait_bob_gives_its_rate(seed):
     assert w.motion_hz == pytest.approx(2.0, abs=0.1)
 
 
+def slow_chest(t: np.ndarray, shift: np.ndarray, seed: int) -> np.ndarray:
+    """The chest under ``shift`` with a 6 BPM rhythm and its second harmonic: slower
+    than the band, which sees the harmonic at 12 BPM."""
+    rng = np.random.default_rng(seed + 1)
+    slow = np.sin(2 * np.pi * 0.1 * t) + 0.3 * np.sin(2 * np.pi * 0.2 * t)
+    x = chest(t, shift, breathing=0.0, seed=seed)
+    return x + slow[:, None] * rng.uniform(0.5, 1.0, 64)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_moving_camera_never_concludes_breathing_below_the_band(seed):
+    """A slow rhythm while the camera moves is as much the camera's slide, pan or sway
+    as the chest's: no "slower than the band" verdict (and so no warning), its reason is
+    the camera's; the same signal from a still camera is the danger sign it is."""
+    from rrmon.aggregate import window_warnings
+
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=0.15)
+    still, _ = analysed(slow_chest(t, np.zeros_like(shift), seed), t)
+    assert still.reason == "below_band" and window_warnings([still], (8, 35))
+    w, history = analysed(slow_chest(t, shift, seed), t, summary(t, shift))
+    assert w.camera_moving and not w.accepted and w.rr_bpm is None
+    assert w.reason == "camera_motion" and w.breathing == "unknown"
+    assert not window_warnings([w], (8, 35))
+    assert history.breathing == type(history.breathing)()
+
+
 def test_still_camera_is_judged_as_without_motion():
     t = np.arange(0, 25, 1 / FS)
     rng = np.random.default_rng(3)

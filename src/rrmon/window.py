@@ -688,6 +688,7 @@ def motion_gate(check: MotionCheck, cfg: EgoMotionConfig) -> Reason | None:
 
 
 _BREATHING_REASONS = (
+    Reason.BELOW_BAND,  # a slow rhythm while the camera moves: its slide, pan or sway
     Reason.APNEA,
     Reason.APNEA_ONSET,
     Reason.BREATHING_RESUMED,
@@ -704,8 +705,10 @@ def with_motion(
 ) -> tuple[WindowResult, WindowHistory]:
     """The window with its motion fields and the gate applied, and the next history.
 
-    A moving window never concludes ``absent`` or an apnea (the camera moved the chest
-    signal's amplitude): its breathing verdict is ``unknown`` unless it is ``present``,
+    A moving window never concludes ``absent``, an apnea (the camera moved the chest
+    signal's amplitude) or breathing slower than the band (the camera's own slow motion
+    — a slide, a pan, a stance's sway — left in the chest signal reads as one): its
+    breathing verdict is ``unknown`` unless it is ``present``,
     breathing reasons become ``camera_motion``, and the breathing baseline and events
     stay as they were before it. One that ``motion_gate`` blocks gives no rate either.
     """
