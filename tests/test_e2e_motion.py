@@ -41,6 +41,7 @@ def test_trotting_robot_gives_the_rate_or_camera_motion(tmp_path):
     windows = report["windows"]
     assert all(w["camera_moving"] for w in windows)
     assert all(abs(w["motion_hz"] - 2.0) < 0.3 for w in windows)
+    assert all(w["subject_motion_px"] is None for w in windows)  # moves with the scene
     assert all(w["breathing"] != "absent" for w in windows)
     for w in windows:
         assert (w["accepted"] and abs(w["rr_bpm"] - rr) <= 2.0) or (
@@ -109,7 +110,9 @@ def test_sidestep_truth_is_parallax():
 def test_sidestep_parallax_gives_no_wrong_rate(tmp_path):
     """The scene slides behind a subject who stays put in the image (the camera model
     does not explain the chest there): every window a rate within 2 BPM or a reason,
-    never `absent` while the camera moves."""
+    never `absent` while the camera moves; with the blocks on the subject (rrmon.torso)
+    more windows give a rate than with them on the scene alone (``ego.follow_torso:
+    false``; 4 of 5 against 1 of 5 when written)."""
     robot = RobotMotion("sidestep")
     kw = dict(distance_m=3.0, breathing="steady:15", robot=robot, seed=4)
     path, truth = _video(tmp_path, "side", **kw)
@@ -124,6 +127,13 @@ def test_sidestep_parallax_gives_no_wrong_rate(tmp_path):
         assert (w["accepted"] and abs(w["rr_bpm"] - rr) <= 2.0) or (
             not w["accepted"] and w["reason"]
         )
+    scene = {"ego": {"enabled": True, "follow_torso": False}}
+    alone, _ = analyze(Request(inputs={Modality.RGB: str(path)}, platform="spot", overrides=scene))
+    rates = [w["rr_bpm"] for w in alone["windows"] if w["accepted"]]
+    assert all(abs(r - rr) <= 2.0 for r in rates)
+    assert max(w["subject_motion_px"] or 0.0 for w in windows) > 10.0  # the slide, followed
+    followed = sum(w["accepted"] for w in windows)
+    assert followed >= 3 and followed > len(rates)
 
 
 def test_profile_has_the_ego_motion_settings():

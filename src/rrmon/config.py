@@ -290,6 +290,11 @@ class EgoMotionConfig(_Strict):
         description="rms camera displacement at the chest, as a share of the frame width, "
         "above which a window is moving (0.32 px at 640, 0.96 px at 1080p)",
     )
+    follow_torso: bool = Field(
+        default=True,
+        description="once the camera has moved the chest's blocks, they also follow the "
+        "subject's own motion beyond the camera's (parallax, a shift; rrmon.torso)",
+    )
     max_explained: float = Field(
         default=0.9,
         gt=0.0,

@@ -140,19 +140,23 @@ def decompose(m: np.ndarray, centre: tuple[float, float]) -> tuple[float, float,
     return dx, dy, math.degrees(math.atan2(b, a)), math.hypot(a, b)
 
 
+def gray_plane(frame: Frame) -> np.ndarray:
+    """``frame`` as a full-size uint8 gray image: a decoder's luma plane as it is (no
+    copy, no colour conversion), a gray uint8 array as it is, anything else converted."""
+    if isinstance(frame, YuvFrame):
+        return frame.y
+    if isinstance(frame, ArrayFrame) and frame.image.ndim == 2 and frame.image.dtype == np.uint8:
+        return frame.image
+    return cv2.cvtColor(frame.rgb(), cv2.COLOR_RGB2GRAY)
+
+
 def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:
     """A uint8 gray copy of ``frame`` no wider than ``width_px``, and its scale (small/full).
 
-    A decoder's frame gives its luma plane as it is (no colour conversion); the copy is
-    made by halvings (2×2 means) and one last linear step, so its pixels are less noisy
-    than the frame's.
+    Made from ``gray_plane`` by halvings (2×2 means) and one last linear step, so its
+    pixels are less noisy than the frame's.
     """
-    if isinstance(frame, YuvFrame):
-        gray = frame.y
-    elif isinstance(frame, ArrayFrame) and frame.image.ndim == 2 and frame.image.dtype == np.uint8:
-        gray = frame.image
-    else:
-        gray = cv2.cvtColor(frame.rgb(), cv2.COLOR_RGB2GRAY)
+    gray = gray_plane(frame)
     h, w = gray.shape
     if w <= width_px:
         return np.ascontiguousarray(gray), 1.0
@@ -264,6 +268,21 @@ def fit_similarity(
     return Similarity(dx, dy, rot, s, int(keep.sum()), residual, FEATURES)
 
 
+def track_corners(
+    key: np.ndarray, gray: np.ndarray, pts: np.ndarray, guess: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The corners ``pts`` (n×2) of ``key`` tracked into ``gray`` by pyramidal
+    Lucas–Kanade from ``guess`` (n×2), and whether each track holds (n,): found both
+    ways and back within ``FB_MAX_PX`` of where it started."""
+    lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=(3, 20, 0.005))
+    flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+    nxt, st, _ = cv2.calcOpticalFlowPyrLK(key, gray, pts, guess.copy(), flags=flags, **lk)
+    back, st2, _ = cv2.calcOpticalFlowPyrLK(gray, key, nxt, pts.copy(), flags=flags, **lk)
+    good = (st.ravel() == 1) & (st2.ravel() == 1)
+    good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX
+    return nxt, good
+
+
 class EgoTracker:
     """The camera's motion frame by frame, against a key frame (see the module docstring).
 
@@ -348,14 +367,7 @@ class EgoTracker:
         """The similarity key → ``gray`` from the key's corners tracked into ``gray``."""
         assert self._key is not None and self._key_pts is not None and self._guess is not None
         pts = self._key_pts
-        lk = dict(winSize=LK_WINDOW, maxLevel=LK_LEVELS, criteria=(3, 20, 0.005))
-        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(
-            self._key, gray, pts, self._guess.copy(), flags=flags, **lk
-        )
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(gray, self._key, nxt, pts.copy(), flags=flags, **lk)
-        good = (st.ravel() == 1) & (st2.ravel() == 1)
-        good &= np.linalg.norm(back - pts, axis=1) < FB_MAX_PX
+        nxt, good = track_corners(self._key, gray, pts, self._guess)
         h, w = gray.shape
         xi = np.clip(nxt[:, 0].astype(int), 0, w - 1)
         yi = np.clip(nxt[:, 1].astype(int), 0, h - 1)

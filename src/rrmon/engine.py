@@ -43,6 +43,7 @@ from rrmon.platform_motion import PlatformCheck, PlatformFeed, platform_check
 from rrmon.pose import PoseEstimator
 from rrmon.pose.tracker import Subject, Tracker
 from rrmon.timing import StageTimer
+from rrmon.torso import TorsoTracker
 from rrmon.window import (
     WindowHistory,
     WindowMethod,
@@ -154,7 +155,18 @@ class _Anchor:
     pose: np.ndarray
     carry: np.ndarray  # (2 measures, 2) px added to the remainder from this ROI on
     last: np.ndarray  # (2 measures, 2) the last remainder, before the carry
-    shifts: tuple[np.ndarray, np.ndarray] | None = None  # the last chest, background shifts
+    # the last chest, background (beyond the chest's) and the scene's own shift at the chest
+    shifts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    torso: TorsoTracker | None = None  # the subject's own motion since the ROI was set
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(2))  # its last estimate
+    moved: bool = False  # whether the camera has moved the blocks since the ROI was set
+    parted: bool = False  # whether the subject has since moved FOLLOW_PX beyond the camera
+    torso_t: float = -math.inf  # when the torso was last measured
+
+    def beyond(self) -> np.ndarray:
+        """The subject's displacement beyond the camera's that the blocks follow: none
+        until the subject has parted from the scene."""
+        return self.offset if self.parted else np.zeros(2)
 
 
 FOLLOW_PX = 1.5  # blocks follow the camera once it moved them this far (a still one never)
@@ -243,7 +255,7 @@ class Engine:
         moved = self._egomotion(frame, t)
         with self.timer.stage("signal"):
             for subject in self.tracker.subjects():
-                shift, back, ego = self._follow(subject, t, moved)
+                shift, back, ego = self._follow(subject, frame, t, moved)
                 row = subject.sample(frame, self.channel, shift, back)
                 if row is None:
                     continue
@@ -279,12 +291,14 @@ class Engine:
             m = self.ego.step(frame, boxes, t, self._frame_dt())
         return (m.ok, m.residual_px, m.precision_px) if self.ego.measurable else None
 
-    def _follow(self, subject: Subject, t: float, moved: tuple[bool, float] | None):
+    def _follow(self, subject: Subject, frame: Frame, t: float, moved: tuple[bool, float] | None):
         """Whole-pixel shifts that make ``subject``'s blocks follow the camera since their
-        ROI was set (the chest's, one for all its blocks; the background's, the chest's
-        plus what the rotation and zoom add at each block), and the sample's ego
-        record: pose, measured, residual, remainder, whether a shift changed and the
-        estimate's precision.
+        ROI was set (the chest's, one for all its blocks, and the subject's own motion
+        beyond the camera's once the camera has moved them, ``rrmon.torso``; the
+        background's, the scene's at the chest plus what the rotation and zoom add at
+        each block), and the sample's ego record: pose, measured, residual, remainder,
+        whether a shift changed, the estimate's precision and the subject's displacement
+        beyond the camera's that the blocks followed.
 
         The remainder is the chest's displacement by the camera that its signals still
         carry: what the shift did not follow for block means, all of it for block
@@ -298,25 +312,25 @@ class Engine:
             a = self._anchors.get(id(subject))
             if a is None or a.shifts is None or a.roi != subject.roi:
                 return (0, 0), (0, 0), None
-            kc, back = a.shifts  # unmeasured: the blocks stay where they were
-            full = back + kc if back.ndim == 2 else (0, 0)
+            kc, back, ks = a.shifts  # unmeasured: the blocks stay where they were
+            full = back + ks if back.ndim == 2 else (0, 0)
             return (int(kc[0]), int(kc[1])), full, None
         pose = self.ego.pose.copy()
         a = self._anchors.get(id(subject))
         if a is None or a.roi != subject.roi:
-            carry = np.zeros((2, 2)) if a is None else a.carry + a.last
-            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros((2, 2)))
+            a = self._anchors[id(subject)] = self._anchor(subject, frame, pose, a)
         rel = pose @ np.linalg.inv(a.pose)
         _, _, rot, scale = decompose(rel, (0.0, 0.0))
         e = self.profile.ego
         if abs(scale - 1.0) > e.max_zoom_pct / 100.0 or abs(rot) > e.max_turn_deg:
-            self._reframe(subject, rel, t)
-            carry = a.carry + a.last
-            a = self._anchors[id(subject)] = _Anchor(subject.roi, pose, carry, np.zeros((2, 2)))
+            person_box = self._reframe(subject, rel, t, a.beyond())
+            a = self._anchors[id(subject)] = self._anchor(subject, frame, pose, a, person_box)
             rel = np.eye(3)
         x0, y0, x1, y1 = a.roi
         c = np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0, 1.0])
-        u = (rel @ c)[:2] - c[:2]
+        u_scene = (rel @ c)[:2] - c[:2]
+        ks = _whole(u_scene, a.shifts[2] if a.shifts else None)
+        u = u_scene + self._torso(a, frame, rel, t, ks)
         kc = _whole(u, a.shifts[0] if a.shifts else None)
         k = (int(kc[0]), int(kc[1]))
         # what each measure's signals still carry: block means what the whole-pixel shift
@@ -329,22 +343,67 @@ class Engine:
             extra = (grid.centres - c[:2]) @ (rel[:2, :2] - np.eye(2)).T
             last = a.shifts[1] if a.shifts and a.shifts[1].shape == extra.shape else None
             back = _whole(extra, last)
-        shifts = (kc, np.asarray(back))
-        back = back + kc if grid is not None else back
+        shifts = (kc, np.asarray(back), ks)
+        back = back + ks if grid is not None else back
         stepped = a.shifts is not None and not all(
             np.array_equal(p, q) for p, q in zip(a.shifts, shifts, strict=True)
         )
         a.shifts = shifts
-        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped, moved[2])
+        offset = u - u_scene  # the subject's own motion the blocks followed
+        return k, back, (pose, moved[0], moved[1], a.last + a.carry, stepped, moved[2], offset)
 
-    def _reframe(self, subject: Subject, rel: np.ndarray, t: float) -> None:
-        """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` moved it."""
+    def _anchor(
+        self,
+        subject: Subject,
+        frame: Frame,
+        pose: np.ndarray,
+        before: _Anchor | None,
+        person_box: Box | None = None,
+    ) -> _Anchor:
+        """A new anchor for ``subject``'s ROI at this ``frame`` and camera ``pose`` (the
+        remainders carried on from the anchor ``before``), with the torso keyed on the
+        person around the chest where there is one (``person_box``, else the detection's:
+        ``ego.follow_torso``; a fixed ROI or the motion map has no person to key on)."""
+        assert subject.roi is not None
+        person = subject.record.person
+        if person_box is None and person is not None:
+            person_box = person.box
+        torso = None
+        if self.profile.ego.follow_torso and person_box is not None:
+            torso = TorsoTracker(frame, person_box, subject.roi)
+        carry = np.zeros((2, 2)) if before is None else before.carry + before.last
+        return _Anchor(subject.roi, pose, carry, np.zeros((2, 2)), torso=torso)
+
+    def _torso(
+        self, a: _Anchor, frame: Frame, rel: np.ndarray, t: float, scene_shift: np.ndarray
+    ) -> np.ndarray:
+        """The subject's displacement beyond the camera's since ``a`` was set
+        (``rrmon.torso``), measured once the camera's own motion has shifted the blocks
+        (``scene_shift`` nonzero: a still camera's blocks are sampled exactly as without
+        it) and at most ``ego.max_fps`` times a second, the last estimate between."""
+        a.moved |= bool(np.any(scene_shift))
+        due = t - a.torso_t >= 0.999 / self.profile.ego.max_fps
+        if a.torso is not None and a.moved and due:
+            a.torso_t = t
+            offset = a.torso.step(frame, rel)
+            if offset is not None:
+                a.offset = offset
+                a.parted |= bool(np.abs(offset).max() >= FOLLOW_PX)
+        return a.beyond()
+
+    def _reframe(
+        self, subject: Subject, rel: np.ndarray, t: float, offset: np.ndarray
+    ) -> Box | None:
+        """Redraw ``subject``'s ROI (and person box) as the camera's motion ``rel`` and the
+        subject's own ``offset`` beyond it moved them; the person box so moved (None where
+        the ROI was carried out of view and kept)."""
         assert subject.roi is not None and self.shape is not None
         h, w = self.shape
 
         def moved(box) -> Box:
             x0, y0, x1, y1 = box
             c = rel @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
+            c[:2] += offset
             s = float(np.hypot(rel[0, 0], rel[1, 0]))
             hw, hh = s * (x1 - x0) / 2.0, s * (y1 - y0) / 2.0
             return (
@@ -355,8 +414,10 @@ class Engine:
         person = subject.record.person
         person_box = moved(person.box) if person is not None else moved(subject.roi)
         x0, y0, x1, y1 = roi = moved(subject.roi)
-        if min(x1 - x0, y1 - y0) >= MIN_REFRAME_PX:  # not carried out of the frame
-            subject.set_roi(roi, t, person_box=person_box)
+        if min(x1 - x0, y1 - y0) < MIN_REFRAME_PX:  # carried out of the frame
+            return None
+        subject.set_roi(roi, t, person_box=person_box)
+        return person_box if person is not None else None
 
     def _discarding(self, t: float) -> bool:
         """Whether a frame at ``t`` falls in the paper's discarded start (§III-C).
@@ -454,13 +515,16 @@ class Engine:
             w = WindowResult.rejected(k, start, end, reason, fps)
             return replace(w, person_id=subject.track_id)
         signals = subject.signals(np.asarray(series.x))
-        unmeasured = None
+        unmeasured, subject_px = None, None
         if self.ego is not None and subject.roi is not None and None in series.ego:
             assert self.shape is not None
             unmeasured = self.shape[1]  # the chest's own fast motion stands witness
         elif self.ego is not None and subject.roi is not None:
             assert self.shape is not None
-            poses, ok, res, rem, followed, prec = zip(*series.ego, strict=True)
+            poses, ok, res, rem, followed, prec, offset = zip(*series.ego, strict=True)
+            inside = np.linalg.norm(np.asarray(offset), axis=1)[(t >= start) & (t <= end)]
+            if inside.any():
+                subject_px = float(inside.max())
             h, wd = self.shape
             centre = ((wd - 1) / 2.0, (h - 1) / 2.0)
             rem = np.asarray(rem)  # (n, 2 measures, 2): what each measure's signals carry
@@ -486,7 +550,7 @@ class Engine:
             unmeasured_width_px=unmeasured,
         )
         series.analysed += 1
-        return replace(w, person_id=subject.track_id)
+        return replace(w, person_id=subject.track_id, subject_motion_px=subject_px)
 
     def _platform_check(self, subject: Subject, start: float, end: float) -> PlatformCheck | None:
         """The robot's own motion over ``[start, end]`` (``rrmon.platform_motion``) at

@@ -165,10 +165,14 @@ class WindowResult:
     (by the image's estimate or the robot's own IMU and odometry); the ``platform_*``
     fields the robot's rms angular rate and speed and the chest's image displacement
     they imply (``rrmon.platform_motion.PlatformCheck``; None without their samples);
-    ``person_id`` is the person's identity with ``--people all`` (None for the single
-    subject: the report's windows stay as they were). ``trace_t``,
-    ``trace_y`` are the newest stretch of the breathing signal in its own units at
-    ``TRACE_FS`` (for figures; never written to reports).
+    ``chest_motion_px`` the chest's fast rigid motion where the camera's was not measured
+    (``rrmon.chest_motion``); ``subject_motion_px`` the largest displacement of the
+    subject beyond the camera's that the blocks followed in the window, since the ROI was
+    last set (``rrmon.torso``; None where they followed the camera alone); ``person_id``
+    is the person's identity with ``--people all`` (None for the single subject: the
+    report's windows stay as they were). ``trace_t``, ``trace_y`` are the newest stretch
+    of the breathing signal in its own units at ``TRACE_FS`` (for figures; never written
+    to reports).
     """
 
     index: int
@@ -204,6 +208,7 @@ class WindowResult:
     platform_speed_mps: float | None = None
     platform_motion_px: float | None = None
     chest_motion_px: float | None = None
+    subject_motion_px: float | None = None
     person_id: int | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -254,6 +259,7 @@ class WindowResult:
             "platform_speed_mps": rounded(self.platform_speed_mps, 3),
             "platform_motion_px": rounded(self.platform_motion_px, 3),
             "chest_motion_px": rounded(self.chest_motion_px, 3),
+            "subject_motion_px": rounded(self.subject_motion_px, 3),
         } | ({} if self.person_id is None else {"person_id": self.person_id})
 
 
