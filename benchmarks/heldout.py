@@ -368,7 +368,9 @@ def cell_scores(rows: list[dict], name: str) -> dict[str, dict]:
             "hold": win["hold_major"],
             "breathing": sorted({x["breathing"] or "–" for x in res}),
             "status": sorted({str(x["status"]) for x in res}),
-            "reason": max(set(reasons), key=reasons.count) if reasons else None,
+            # the most common; a tie goes to the first in name order (a set's order is
+            # the string hash's, which changes from run to run)
+            "reason": max(sorted(set(reasons)), key=reasons.count) if reasons else None,
             "expected": [r["expected"] for r in sel],
         }
     return out
