@@ -37,36 +37,69 @@ from rrmon.frames import Box, Frame
 MAX_CORNERS = 100
 CHEST_MARGIN = 0.25  # the chest ROI grown by this share of its size on each side is left out
 SEARCH_PX = 24  # the key's crop reaches this far beyond the person's box
+MAX_PERSON_PX = 480  # a taller person is tracked on halvings of the frame
 
 
 class TorsoTracker:
     """The subject's displacement beyond the camera's motion since ``frame`` (see the
     module docstring): keyed on the corners of ``person`` (full-frame box) outside
-    ``chest`` (the chest ROI)."""
+    ``chest`` (the chest ROI). A person taller than ``MAX_PERSON_PX`` is tracked on
+    halvings of the frame (2×2 means) that bring them under it: the corners' precision
+    is then what a person of 240–480 px gives, at a quarter of the cost per halving."""
 
     def __init__(self, frame: Frame, person: Box, chest: Box) -> None:
         gray = gray_plane(frame)
         h, w = gray.shape
         x0, y0, x1, y1 = (int(round(v)) for v in person)
+        self.halvings = 0
+        while (y1 - y0) >> self.halvings > MAX_PERSON_PX:
+            self.halvings += 1
+        step = 1 << self.halvings
         cx0, cy0 = max(0, x0 - SEARCH_PX), max(0, y0 - SEARCH_PX)
         cx1, cy1 = min(w, x1 + SEARCH_PX), min(h, y1 + SEARCH_PX)
+        cx1, cy1 = cx0 + (cx1 - cx0) // step * step, cy0 + (cy1 - cy0) // step * step
         self.origin = np.array([cx0, cy0], np.float64)
-        self.key = np.ascontiguousarray(gray[cy0:cy1, cx0:cx1])
+        self.size = (cy1 - cy0, cx1 - cx0)  # the crop, full-frame px
+        self.key = self._small(gray[cy0:cy1, cx0:cx1])
         mask = np.zeros(self.key.shape, np.uint8)
-        mask[max(0, y0 - cy0) : max(0, y1 - cy0), max(0, x0 - cx0) : max(0, x1 - cx0)] = 255
         qx0, qy0, qx1, qy1 = chest
         mx, my = CHEST_MARGIN * (qx1 - qx0), CHEST_MARGIN * (qy1 - qy0)
-        r0, r1 = max(0, int(qy0 - my) - cy0), max(0, int(np.ceil(qy1 + my)) - cy0)
-        c0, c1 = max(0, int(qx0 - mx) - cx0), max(0, int(np.ceil(qx1 + mx)) - cx0)
-        mask[r0:r1, c0:c1] = 0
+
+        def rows(a: float, b: float) -> slice:
+            return slice(max(0, int(a - cy0) // step), max(0, int(np.ceil(b - cy0)) // step))
+
+        def cols(a: float, b: float) -> slice:
+            return slice(max(0, int(a - cx0) // step), max(0, int(np.ceil(b - cx0)) // step))
+
+        mask[rows(y0, y1), cols(x0, x1)] = 255
+        mask[rows(qy0 - my, qy1 + my), cols(qx0 - mx, qx1 + mx)] = 0
         pts = None
         if self.key.size and mask.any():
             pts = cv2.goodFeaturesToTrack(
                 self.key, MAX_CORNERS, qualityLevel=0.01, minDistance=3, mask=mask, blockSize=5
             )
         pts = np.zeros((0, 2), np.float32) if pts is None else pts.reshape(-1, 2)
-        self.pts = pts[trackable(self.key, pts, LK_WINDOW)].astype(np.float32)  # key-crop px
+        self.pts = pts[trackable(self.key, pts, LK_WINDOW)].astype(np.float32)  # key px
         self.offset = np.zeros(2)
+
+    def _small(self, crop: np.ndarray) -> np.ndarray:
+        """``crop`` halved ``halvings`` times, contiguous (a linear halving is a 2×2 mean, and
+        several times faster than an area resize)."""
+        for _ in range(self.halvings):
+            crop = cv2.resize(
+                crop, (crop.shape[1] // 2, crop.shape[0] // 2), interpolation=cv2.INTER_LINEAR
+            )
+        return np.ascontiguousarray(crop)
+
+    def _full(self, pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Crop points (halved px) of a crop at ``origin`` in full-frame px."""
+        f = float(1 << self.halvings)
+        return (pts + 0.5) * f - 0.5 + origin
+
+    def _crop(self, pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Full-frame px in (halved) px of a crop at ``origin``."""
+        f = float(1 << self.halvings)
+        return ((pts - origin + 0.5) / f - 0.5).astype(np.float32)
 
     def step(self, frame: Frame, rel: np.ndarray) -> np.ndarray | None:
         """The subject's displacement (x, y) in full-frame px that the camera's motion
@@ -75,21 +108,22 @@ class TorsoTracker:
         if len(self.pts) < MIN_FEATURES:
             return None
         gray = gray_plane(frame)
-        if gray.shape[0] < self.key.shape[0] or gray.shape[1] < self.key.shape[1]:
+        h, w = self.size
+        if gray.shape[0] < h or gray.shape[1] < w:
             return None
-        full = self.pts + self.origin
+        full = self._full(self.pts, self.origin)
         predicted = full @ rel[:2, :2].T + rel[:2, 2]
         guess = predicted + self.offset
         # the current crop: the key's size (Lucas–Kanade pairs equal images), moved with
-        # the corners and kept inside the frame
-        h, w = self.key.shape
-        move = np.rint(np.median(guess - full, axis=0))
+        # the corners by whole halved pixels and kept inside the frame
+        step = 1 << self.halvings
+        move = np.rint(np.median(guess - full, axis=0) / step) * step
         ox = int(np.clip(self.origin[0] + move[0], 0, gray.shape[1] - w))
         oy = int(np.clip(self.origin[1] + move[1], 0, gray.shape[0] - h))
         at = np.array([ox, oy], np.float64)
-        current = np.ascontiguousarray(gray[oy : oy + h, ox : ox + w])
-        nxt, good = track_corners(self.key, current, self.pts, (guess - at).astype(np.float32))
+        current = self._small(gray[oy : oy + h, ox : ox + w])
+        nxt, good = track_corners(self.key, current, self.pts, self._crop(guess, at))
         if int(good.sum()) < MIN_FEATURES:
             return None
-        self.offset = np.median(nxt[good] + at - predicted[good], axis=0)
+        self.offset = np.median(self._full(nxt[good], at) - predicted[good], axis=0)
         return self.offset.copy()
