@@ -203,14 +203,19 @@ def score(case: Case, path: Path, doc: dict, overrides: dict | None = None) -> d
 
 
 EVERY_FRAME = {"max_fps": 1000.0}  # the tracker on every frame, as before ego.max_fps
-COST_RUNS = {"off": {"enabled": False}, "every frame": EVERY_FRAME, "paced": {}}
+COST_RUNS = {
+    "off": {"enabled": False},
+    "every frame": EVERY_FRAME,
+    "no torso": {"follow_torso": False},  # paced, the blocks on the camera's motion alone
+    "paced": {},
+}
 
 
-def cost(seconds: float, repeats: int = 3) -> dict:
+def cost(seconds: float, repeats: int) -> dict:
     """Ego-motion at 1080p: the whole ``analyze`` without it (the baseline), with it on
-    every frame and with it paced at ``ego.max_fps`` (the default), measured in the same
-    run, alternating, median of ``repeats``; the stage times of the default, and
-    ``EgoTracker.step`` alone per frame."""
+    every frame, paced at ``ego.max_fps`` without following the torso, and paced (the
+    default), measured in the same run, alternating, median of ``repeats``; the stage
+    times of the default, and ``EgoTracker.step`` alone per frame."""
     path = CACHE / "cost_trot_1080p.mp4"
     if not path.exists():
         simulate(Scenario(duration_s=seconds, distance_m=3.0, breathing="steady:14",
@@ -286,6 +291,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="three videos, no cost run")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "motion.md")
     ap.add_argument("--cost-seconds", type=float, default=8.0)
+    ap.add_argument("--cost-repeats", type=int, default=5, help="alternating runs per setting")
     args = ap.parse_args()
     CACHE.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -345,7 +351,7 @@ def main() -> None:
                 f"| {r['within']}/{r['accepted']} | {reasons} "
                 f"| {fmt(r['final'])} ({fmt(r['truth'])}) | {fmt(r['error'], '.2f')} |"
             )
-        c = cost(args.cost_seconds)
+        c = cost(args.cost_seconds, args.cost_repeats)
         w = c["wall_s"]
         ratio = {k: v / w["off"] for k, v in w.items()}
         lines += [
@@ -353,10 +359,12 @@ def main() -> None:
             "## Cost at 1080p30 (SPOT RGB, trotting)",
             "",
             f"`rrmon analyze` of {args.cost_seconds:g} s of simulated 1920×1080 at 30 fps, "
-            f"median of 3 alternating runs: {w['off']:.2f} s without ego-motion "
-            f"(`ego.enabled: false`, the baseline of this run), {w['every frame']:.2f} s "
-            f"with it on every frame (**×{ratio['every frame']:.2f}**), {w['paced']:.2f} s "
-            f"paced at 15 Hz, the default (**×{ratio['paced']:.2f}**, "
+            f"median of {args.cost_repeats} alternating runs: {w['off']:.2f} s without "
+            f"ego-motion (`ego.enabled: false`, the baseline of this run), "
+            f"{w['every frame']:.2f} s with it on every frame (**×{ratio['every frame']:.2f}**), "
+            f"{w['no torso']:.2f} s paced at 15 Hz without following the torso "
+            f"(`ego.follow_torso: false`, **×{ratio['no torso']:.2f}**), {w['paced']:.2f} s "
+            f"paced, the default (**×{ratio['paced']:.2f}**, "
             f"{100 * (ratio['paced'] - 1):+.0f} %). Stages of the default: "
             + ", ".join(f"{k} {v:.2f}" for k, v in c["timing"].items())
             + f". `EgoTracker.step` alone on decoded 1080p frames: {c['step_ms']:.1f} ms per frame "

@@ -380,12 +380,13 @@ class Engine:
         """The subject's displacement beyond the camera's since ``a`` was set
         (``rrmon.torso``), measured once the camera's own motion has shifted the blocks
         (``scene_shift`` nonzero: a still camera's blocks are sampled exactly as without
-        it) and at most ``ego.max_fps`` times a second, the last estimate between."""
+        it) and at most ``ego.max_fps`` times a second, the last estimate between; until
+        the subject has parted from the scene, from its strongest corners alone."""
         a.moved |= bool(np.any(scene_shift))
         due = t - a.torso_t >= 0.999 / self.profile.ego.max_fps
         if a.torso is not None and a.moved and due:
             a.torso_t = t
-            offset = a.torso.step(frame, rel)
+            offset = a.torso.step(frame, rel, watch=not a.parted)
             if offset is not None:
                 a.offset = offset
                 a.parted |= bool(np.abs(offset).max() >= FOLLOW_PX)

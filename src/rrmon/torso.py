@@ -17,7 +17,9 @@ the chest and off it, and their signals carry the slide's slow rhythm (issue 22,
    where their structure stands above the noise (``rrmon.egomotion.trackable``);
 2. on each later frame, where the camera's motion since the anchor puts them, tracked
    from there (``rrmon.egomotion.track_corners``): the median of tracked minus
-   predicted is the subject's displacement the camera model does not explain;
+   predicted is the subject's displacement the camera model does not explain (the
+   engine watches the ``WATCH_CORNERS`` strongest until the subject parts from the
+   scene, then tracks them all);
 3. nothing where fewer than ``MIN_FEATURES`` tracks hold (the engine keeps the last
    displacement; the next detection sets a new anchor).
 
@@ -38,6 +40,10 @@ MAX_CORNERS = 100
 CHEST_MARGIN = 0.25  # the chest ROI grown by this share of its size on each side is left out
 SEARCH_PX = 24  # the key's crop reaches this far beyond the person's box
 MAX_PERSON_PX = 480  # a taller person is tracked on halvings of the frame
+# until the subject has parted from the scene, only this many of the strongest corners
+# are tracked: enough to see them part, at a sixth of the cost for a subject (a trot's)
+# who moves with the scene
+WATCH_CORNERS = 16
 
 
 class TorsoTracker:
@@ -101,17 +107,19 @@ class TorsoTracker:
         f = float(1 << self.halvings)
         return ((pts - origin + 0.5) / f - 0.5).astype(np.float32)
 
-    def step(self, frame: Frame, rel: np.ndarray) -> np.ndarray | None:
+    def step(self, frame: Frame, rel: np.ndarray, watch: bool = False) -> np.ndarray | None:
         """The subject's displacement (x, y) in full-frame px that the camera's motion
         ``rel`` (3×3, the key frame → ``frame``) does not explain, or None where fewer
-        than ``MIN_FEATURES`` corners track."""
-        if len(self.pts) < MIN_FEATURES:
+        than ``MIN_FEATURES`` corners track; from the ``WATCH_CORNERS`` strongest corners
+        alone where ``watch`` (to see whether the subject parts from the scene)."""
+        pts = self.pts[:WATCH_CORNERS] if watch else self.pts
+        if len(pts) < MIN_FEATURES:
             return None
         gray = gray_plane(frame)
         h, w = self.size
         if gray.shape[0] < h or gray.shape[1] < w:
             return None
-        full = self._full(self.pts, self.origin)
+        full = self._full(pts, self.origin)
         predicted = full @ rel[:2, :2].T + rel[:2, 2]
         guess = predicted + self.offset
         # the current crop: the key's size (Lucas–Kanade pairs equal images), moved with
@@ -122,7 +130,7 @@ class TorsoTracker:
         oy = int(np.clip(self.origin[1] + move[1], 0, gray.shape[0] - h))
         at = np.array([ox, oy], np.float64)
         current = self._small(gray[oy : oy + h, ox : ox + w])
-        nxt, good = track_corners(self.key, current, self.pts, self._crop(guess, at))
+        nxt, good = track_corners(self.key, current, pts, self._crop(guess, at))
         if int(good.sum()) < MIN_FEATURES:
             return None
         self.offset = np.median(self._full(nxt[good], at) - predicted[good], axis=0)
