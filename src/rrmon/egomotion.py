@@ -140,14 +140,18 @@ def decompose(m: np.ndarray, centre: tuple[float, float]) -> tuple[float, float,
     return dx, dy, math.degrees(math.atan2(b, a)), math.hypot(a, b)
 
 
-def gray_plane(frame: Frame) -> np.ndarray:
-    """``frame`` as a full-size uint8 gray image: a decoder's luma plane as it is (no
-    copy, no colour conversion), a gray uint8 array as it is, anything else converted."""
+def gray_plane(frame: Frame, box: Box | None = None) -> np.ndarray:
+    """``frame`` (or its ``box``, whole pixels inside it) as a uint8 gray image: a
+    decoder's luma plane as it is (no copy, no colour conversion), a gray uint8 array as
+    it is, anything else converted (the box alone)."""
+    rows, cols = (slice(None), slice(None)) if box is None else (
+        slice(box[1], box[3]), slice(box[0], box[2])
+    )  # fmt: skip
     if isinstance(frame, YuvFrame):
-        return frame.y
+        return frame.y[rows, cols]
     if isinstance(frame, ArrayFrame) and frame.image.ndim == 2 and frame.image.dtype == np.uint8:
-        return frame.image
-    return cv2.cvtColor(frame.rgb(), cv2.COLOR_RGB2GRAY)
+        return frame.image[rows, cols]
+    return cv2.cvtColor(np.ascontiguousarray(frame.rgb()[rows, cols]), cv2.COLOR_RGB2GRAY)
 
 
 def small_gray(frame: Frame, width_px: int) -> tuple[np.ndarray, float]:

@@ -54,8 +54,7 @@ class TorsoTracker:
     is then what a person of 240–480 px gives, at a quarter of the cost per halving."""
 
     def __init__(self, frame: Frame, person: Box, chest: Box) -> None:
-        gray = gray_plane(frame)
-        h, w = gray.shape
+        h, w = frame.shape
         x0, y0, x1, y1 = (int(round(v)) for v in person)
         self.halvings = 0
         while (y1 - y0) >> self.halvings > MAX_PERSON_PX:
@@ -66,7 +65,8 @@ class TorsoTracker:
         cx1, cy1 = cx0 + (cx1 - cx0) // step * step, cy0 + (cy1 - cy0) // step * step
         self.origin = np.array([cx0, cy0], np.float64)
         self.size = (cy1 - cy0, cx1 - cx0)  # the crop, full-frame px
-        self.key = self._small(gray[cy0:cy1, cx0:cx1])
+        # a copy: a decoder may hand out the next frame in the same buffer
+        self.key = self._small(gray_plane(frame, (cx0, cy0, cx1, cy1))).copy()
         mask = np.zeros(self.key.shape, np.uint8)
         qx0, qy0, qx1, qy1 = chest
         mx, my = CHEST_MARGIN * (qx1 - qx0), CHEST_MARGIN * (qy1 - qy0)
@@ -115,9 +115,9 @@ class TorsoTracker:
         pts = self.pts[:WATCH_CORNERS] if watch else self.pts
         if len(pts) < MIN_FEATURES:
             return None
-        gray = gray_plane(frame)
+        fh, fw = frame.shape
         h, w = self.size
-        if gray.shape[0] < h or gray.shape[1] < w:
+        if fh < h or fw < w:
             return None
         full = self._full(pts, self.origin)
         predicted = full @ rel[:2, :2].T + rel[:2, 2]
@@ -126,10 +126,10 @@ class TorsoTracker:
         # the corners by whole halved pixels and kept inside the frame
         step = 1 << self.halvings
         move = np.rint(np.median(guess - full, axis=0) / step) * step
-        ox = int(np.clip(self.origin[0] + move[0], 0, gray.shape[1] - w))
-        oy = int(np.clip(self.origin[1] + move[1], 0, gray.shape[0] - h))
+        ox = int(np.clip(self.origin[0] + move[0], 0, fw - w))
+        oy = int(np.clip(self.origin[1] + move[1], 0, fh - h))
         at = np.array([ox, oy], np.float64)
-        current = self._small(gray[oy : oy + h, ox : ox + w])
+        current = self._small(gray_plane(frame, (ox, oy, ox + w, oy + h)))
         nxt, good = track_corners(self.key, current, pts, self._crop(guess, at))
         if int(good.sum()) < MIN_FEATURES:
             return None

@@ -35,10 +35,9 @@ frame's uncovered edge repeats its last pixels); the person's own breathing and 
 are rendered at that distance and scaled with the frame. Platform figures: SPOT's top
 speed 1.6 m/s (Boston Dynamics' Spot specification sheet), Vision 60's 3 m/s (Ghost
 Robotics' specification) and Husky's 1.0 m/s (Clearpath Robotics' Husky datasheet) are
-published; the step frequency of a trot
-(~2 Hz for SPOT, from published gait observations of medium quadrupeds and SPOT
-videos), the bob, roll, jolt and wander amplitudes are assumptions of plausible order,
-not measurements of these robots.
+published; the step frequency of a trot (~2 Hz for SPOT, from published gait
+observations of medium quadrupeds and SPOT videos), the bob, roll, jolt and wander
+amplitudes are assumptions of plausible order, not measurements of these robots.
 """
 
 from __future__ import annotations
