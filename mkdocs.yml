@@ -35,6 +35,7 @@ nav:
   - Breathing and apnea: breathing.md
   - Heart rate: heart-rate.md
   - Why a window gives no rate: reasons.md
+  - Intervals on every rate: intervals.md
   - Triage reports and the casualty board: triage.md
   - When the robot moves: motion.md
   - Several people: people.md

@@ -9,6 +9,11 @@ Beyond the paper, ``minute_rate`` is the rate a medic counting the last minute w
 count (``rr_60s_bpm``): the time-weighted mean over the last 60 s, the figure the DARPA
 Triage Challenge scores (``rrmon.triage.casualty``). The same function serves the report and the
 monitor.
+
+Every rate carries its 90 % half-width (``rr_ci_bpm``; issue 31): a window's from the error
+model, a session's, a rolling rate's and a minute's combined from their windows' by
+``rrmon.breathing.uncertainty`` (a rate backed by one window carries that window's
+interval), each widened by what its unmeasured seconds could hold (``UNSEEN_BPM``).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrmon.breathing.presence import ABSENT, UNKNOWN, Event
+from rrmon.breathing.uncertainty import covered, minute_ci, session_ci
 from rrmon.breathing.window import WindowResult
 from rrmon.signal.reasons import Reason
 
@@ -61,6 +67,31 @@ def aggregate_rr(windows: Iterable[WindowResult]) -> float | None:
     return weighted_median([w.rr_bpm for w in acc], [w.sqi for w in acc])
 
 
+def aggregate_ci(
+    windows: Sequence[WindowResult], rr: float | None, events: Iterable[Event] = ()
+) -> float | None:
+    """The 90 % half-width of ``rr``, the aggregate rate of ``windows``: their intervals
+    combined, widened by the share of the windows' time that neither an accepted window
+    nor an apnea (``events``) covers (``rrmon.breathing.uncertainty.session_ci``, at up to
+    ``UNSEEN_BPM`` from the rate); None without a rate."""
+    acc = [w for w in windows if w.accepted and w.rr_bpm is not None]
+    if rr is None or not acc:
+        return None
+    start, end = min(w.start_s for w in windows), max(w.end_s for w in windows)
+    spans = [(w.start_s, w.end_s) for w in acc]
+    apneas = [(e.start_s, end if e.end_s is None else e.end_s) for e in events if e.type == "apnea"]
+    seen = covered([(max(a, start), min(b, end)) for a, b in spans + apneas]) / (end - start)
+    return session_ci(
+        rr,
+        [w.rr_bpm for w in acc],
+        [w.sqi for w in acc],
+        [w.rr_ci_bpm for w in acc],
+        spans,
+        seen_fraction=min(1.0, seen),
+        unseen_bpm=UNSEEN_BPM,
+    )
+
+
 def valid_fraction(windows: Sequence[WindowResult]) -> float:
     """Share of ``windows`` accepted with a rate (paper Table VI's "valid windows")."""
     acc = sum(1 for w in windows if w.accepted and w.rr_bpm is not None)
@@ -83,12 +114,22 @@ def rolling_rr(
     return aggregate_rr(recent), len(recent)
 
 
+def rolling_ci(
+    windows: Iterable[tuple[float, WindowResult]], now_s: float, horizon_s: float
+) -> float | None:
+    """The 90 % half-width of ``rolling_rr``'s rate (``aggregate_ci`` over the windows of
+    the horizon, accepted or not)."""
+    recent = [w for end, w in windows if now_s - horizon_s < end <= now_s + 1e-9]
+    return aggregate_ci(recent, aggregate_rr(recent))
+
+
 MINUTE_S = 60.0  # the challenge's assessment span: the true rate averaged over 60 s
 # A rate needs half the minute measured. If the unmeasured part breathed at a rate up to
 # 6 BPM from the measured part (a resting adult's rate varies by about that within a
 # minute; the protocol's phase changes are larger and are seen, not guessed), the mean is
 # still within the challenge's 3 BPM; below half, one unseen phase can move it further.
 MIN_MEASURED_FRACTION = 0.5
+UNSEEN_BPM = 6.0  # how far the unmeasured part may breathe from the measured (as above)
 GRID_S = 0.1  # resolution of the minute's time grid
 
 
@@ -99,7 +140,9 @@ class MinuteRate:
     ``t_s`` is the instant it refers to (the minute's end); ``measured_fraction`` the share
     of the minute with a rate (an accepted window or an apnea); ``apnea_s`` the seconds of
     apnea in it (counted as zero breaths); ``gaps`` the unmeasured (start, end) spans.
-    ``rr_bpm`` is None when less than ``MIN_MEASURED_FRACTION`` was measured.
+    ``rr_bpm`` is None when less than ``MIN_MEASURED_FRACTION`` was measured;
+    ``rr_ci_bpm`` its 90 % half-width (``minute_ci``; None without a rate or without the
+    windows' intervals).
     """
 
     rr_bpm: float | None
@@ -108,6 +151,7 @@ class MinuteRate:
     apnea_s: float
     gaps: tuple[tuple[float, float], ...]
     horizon_s: float = MINUTE_S
+    rr_ci_bpm: float | None = None
 
     @property
     def observed_from_s(self) -> float | None:
@@ -121,6 +165,7 @@ class MinuteRate:
         """JSON-ready fields of the report's ``rr_60s``."""
         return {
             "rr_bpm": None if self.rr_bpm is None else round(self.rr_bpm, 2),
+            "rr_ci_bpm": None if self.rr_ci_bpm is None else round(self.rr_ci_bpm, 2),
             "t_s": round(self.t_s, 3),
             "horizon_s": self.horizon_s,
             "measured_fraction": round(self.measured_fraction, 3),
@@ -131,7 +176,7 @@ class MinuteRate:
 
 
 def minute_rate(
-    spans: Iterable[tuple[float, float, float]],
+    spans: Iterable[tuple[float, ...]],
     apneas: Iterable[tuple[float, float | None]],
     t_s: float,
     horizon_s: float = MINUTE_S,
@@ -139,11 +184,14 @@ def minute_rate(
 ) -> MinuteRate:
     """The time-weighted rate of ``(t_s - horizon_s, t_s]`` (beyond the paper).
 
-    ``spans`` are the (start, end, rate) of accepted windows; each instant takes the mean
-    rate of the windows covering it, so every window weighs by how much of the minute it
-    covers. ``apneas`` are (onset, end or None while ongoing): no breaths, whatever a
-    window covering them says. Instants that neither covers are gaps, excluded from the
-    mean. The mean of a per-instant rate over the minute is its breath count per minute.
+    ``spans`` are the (start, end, rate) of accepted windows, or (start, end, rate,
+    rr_ci_bpm); each instant takes the mean rate of the windows covering it, so every
+    window weighs by how much of the minute it covers. ``apneas`` are (onset, end or None
+    while ongoing): no breaths, whatever a window covering them says. Instants that
+    neither covers are gaps, excluded from the mean. The mean of a per-instant rate over
+    the minute is its breath count per minute. With the windows' intervals, the rate
+    carries its own (``rrmon.breathing.uncertainty.minute_ci``: the windows' combined by
+    the share of the minute each gives, and the gaps at up to ``UNSEEN_BPM`` from it).
 
     Examples
     --------
@@ -160,10 +208,13 @@ def minute_rate(
     t = t_s - horizon_s + (np.arange(n) + 0.5) * GRID_S
     total = np.zeros(n)
     count = np.zeros(n)
-    for start, end, rr in spans:
+    spans = list(spans)
+    masks = []
+    for start, end, rr, *_ in spans:
         inside = (t > start) & (t < end)
         total[inside] += rr
         count[inside] += 1
+        masks.append(inside)
     apnea = np.zeros(n, dtype=bool)
     for start, end in apneas:
         apnea |= (t > start) & (t < (t_s if end is None else end))
@@ -177,7 +228,19 @@ def minute_rate(
         for a, b in zip(edges[::2], edges[1::2], strict=True)
     )
     apnea_s = round(float(apnea.sum() * GRID_S), 3)
-    return MinuteRate(rr, t_s, fraction, apnea_s, gaps, horizon_s)
+    ci = None
+    if rr is not None and all(len(s) > 3 and s[3] is not None for s in spans):
+        share = np.where(apnea, 0.0, 1.0 / np.maximum(count, 1))  # each window's part
+        weights = [float(share[m].sum()) / n for m in masks]
+        ci = minute_ci(
+            [s[2] for s in spans],
+            weights,
+            [s[3] for s in spans],
+            [(max(s[0], t_s - horizon_s), min(s[1], t_s)) for s in spans],
+            measured_fraction=fraction,
+            unseen_bpm=UNSEEN_BPM,
+        )
+    return MinuteRate(rr, t_s, fraction, apnea_s, gaps, horizon_s, ci)
 
 
 def window_minute_rate(
@@ -190,7 +253,7 @@ def window_minute_rate(
     """``minute_rate`` of accepted ``windows`` and apnea ``events`` (engine clock plus
     ``offset_s``) for the minute ending at ``t_s``."""
     spans = [
-        (w.start_s + offset_s, w.end_s + offset_s, w.rr_bpm)
+        (w.start_s + offset_s, w.end_s + offset_s, w.rr_bpm, w.rr_ci_bpm)
         for w in windows
         if w.accepted and w.rr_bpm is not None
     ]
@@ -409,6 +472,11 @@ class WindowLog:
     def rr_bpm(self) -> float | None:
         """The run's rate: the SQI-weighted median of its accepted windows."""
         return aggregate_rr(self.windows)
+
+    @property
+    def rr_ci_bpm(self) -> float | None:
+        """The 90 % half-width of the run's rate (``aggregate_ci``)."""
+        return aggregate_ci(self.windows, self.rr_bpm, self.events)
 
     @property
     def valid_fraction(self) -> float:

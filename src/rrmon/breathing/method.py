@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rrmon.breathing.presence import BreathingState
+from rrmon.breathing.uncertainty import ErrorModel, load_error_model
 from rrmon.config import BreathingConfig, EgoMotionConfig, Modality, Profile, Thresholds
 
 NEIGHBOURS = 2  # accepted windows the cross-window check compares with (§III-E)
@@ -17,7 +18,11 @@ NEIGHBOURS = 2  # accepted windows the cross-window check compares with (§III-E
 
 @dataclass(frozen=True, slots=True)
 class WindowMethod:
-    """Every setting of one window's analysis, for one modality (paper §III-C…E)."""
+    """Every setting of one window's analysis, for one modality (paper §III-C…E).
+
+    ``modality`` and ``error_model`` give each accepted window its interval
+    (``rrmon.breathing.uncertainty``; None: no interval).
+    """
 
     window_s: float
     step_s: float
@@ -42,6 +47,8 @@ class WindowMethod:
     cross_window_support: float
     breathing: BreathingConfig
     ego: EgoMotionConfig = EgoMotionConfig()
+    modality: str = ""
+    error_model: ErrorModel | None = None
 
     @property
     def settle_s(self) -> float:
@@ -81,6 +88,8 @@ class WindowMethod:
             cross_window_support=r.cross_window_support,
             breathing=profile.breathing,
             ego=profile.ego,
+            modality=str(modality),
+            error_model=load_error_model(),
         )
 
 

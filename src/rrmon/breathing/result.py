@@ -47,7 +47,9 @@ class WindowResult:
     report's windows stay as they were). ``trace_t``, ``trace_y`` are the newest stretch
     of the breathing signal in its own units (``rrmon.breathing.window.TRACE_FS``; never written
     to reports). ``gates`` are the gates the window was evaluated on, in table order
-    (``rrmon.breathing.gates``): the first failed one gave ``reason``.
+    (``rrmon.breathing.gates``): the first failed one gave ``reason``. ``rr_ci_bpm`` is the
+    rate's 90 % half-width from the error model (``rrmon.breathing.uncertainty``; None
+    without a rate).
     """
 
     index: int
@@ -85,6 +87,7 @@ class WindowResult:
     chest_motion_px: float | None = None
     subject_motion_px: float | None = None
     person_id: int | None = None
+    rr_ci_bpm: float | None = None
     events: tuple[Event, ...] = field(default=(), repr=False, compare=False)
     trace_t: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
     trace_y: np.ndarray = field(default_factory=_no_trace, repr=False, compare=False)
@@ -127,6 +130,7 @@ class WindowResult:
                 "end_s": rounded(self.end_s, 3),
                 "accepted": self.accepted,
                 "rr_bpm": rounded(self.rr_bpm, 2),
+                "rr_ci_bpm": rounded(self.rr_ci_bpm, 2),
                 "sqi": rounded(self.sqi, 4),
                 "spectral_flatness": rounded(self.spectral_flatness, 4),
                 "peak_prominence": rounded(self.peak_prominence, 4),
@@ -162,8 +166,10 @@ class WindowResult:
         )
 
 
-WINDOW_FIELDS = tuple(
+_COLUMNS = tuple(
     f
     for f in WindowResult.__dataclass_fields__
-    if f not in ("person_id", "events", "trace_t", "trace_y", "gates")
+    if f not in ("person_id", "rr_ci_bpm", "events", "trace_t", "trace_y", "gates")
 )
+_RATE = _COLUMNS.index("rr_bpm") + 1
+WINDOW_FIELDS = (*_COLUMNS[:_RATE], "rr_ci_bpm", *_COLUMNS[_RATE:])  # the interval by the rate

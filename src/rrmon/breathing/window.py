@@ -13,7 +13,8 @@ It takes the window through its stages in order, each a function of its own:
    in each measure; ``choose_measure`` picks the one the rate comes from;
 4. ``rrmon.breathing.presence.check_breathing``: the detection limit
    (``rrmon.breathing.detectability``), apnea and hypopnea;
-5. ``motion_gates``: the camera's, the robot's or the chest's own motion.
+5. ``motion_gates``: the camera's, the robot's or the chest's own motion;
+6. ``rrmon.breathing.uncertainty``: an accepted rate's 90 % interval (``rr_ci_bpm``).
 
 Every decision is a gate of ``rrmon.breathing.gates.GATES``; the window's result lists
 the gates it reached (``WindowResult.gates``) and its reason is the first failed one's,
@@ -420,6 +421,9 @@ def analyse_window(
         index, start, end, fps, measure, v, check, limits[measure], gates, moved, blocked, trace
     )
     result = dataclasses.replace(result, **fields)
+    if method.error_model is not None and result.rr_bpm is not None:
+        ci = method.error_model.window_half_width(result, method.modality, history.rates)
+        result = dataclasses.replace(result, rr_ci_bpm=ci)
     rr = result.rr_bpm
     rates = (*history.rates, rr)[-NEIGHBOURS:] if rr is not None else history.rates
     return result, WindowHistory(rates, history.breathing if moved else breathing)

@@ -3,17 +3,19 @@
 The report (``report.json``) is what other tools depend on; fields are only ever added:
 
 ``status`` (ok | no_reliable_signal | no_person | too_short, plus low_frame_rate and, for
-live sources, source_lost), ``rr_bpm`` (number or null), ``breathing`` (present | absent |
-unknown), ``events`` (apnea and hypopnea), ``phases``, ``valid_window_fraction``,
-``modality``, ``modality_reason``, ``platform``, ``duration_s``, ``fps``, ``roi`` (box,
-method — keypoints, "fixed" or "motion_map" —, confidence), ``pose`` (model, keypoint
-confidences, the detection ``pass`` that found the subject), ``windows`` (start_s, end_s,
-accepted, rr_bpm, sqi, spectral_flatness, peak_prominence, autocorr, harmonic_correction,
-…; seconds from the first frame of the input), ``timing``, ``version``;
-``rr_60s_bpm`` (the time-weighted rate of the last minute, what a medic would count;
-null when less than half of it was measured), ``rr_60s`` (its time, measured share,
-apnea seconds and gaps; ``rrmon.breathing.aggregate.minute_rate``), ``respiratory_distress``
-(true | false | null when unknown; ``rrmon.triage.start``). Reports hold no image data.
+live sources, source_lost), ``rr_bpm`` (number or null) and ``rr_ci_bpm`` (its 90 %
+half-width, ``rrmon.breathing.uncertainty``; every rate carries one), ``breathing``
+(present | absent | unknown), ``events`` (apnea and hypopnea), ``phases``,
+``valid_window_fraction``, ``modality``, ``modality_reason``, ``platform``,
+``duration_s``, ``fps``, ``roi`` (box, method — keypoints, "fixed" or "motion_map" —,
+confidence), ``pose`` (model, keypoint confidences, the detection ``pass`` that found the
+subject), ``windows`` (start_s, end_s, accepted, rr_bpm, rr_ci_bpm, sqi,
+spectral_flatness, peak_prominence, autocorr, harmonic_correction, …; seconds from the
+first frame of the input), ``timing``, ``version``; ``rr_60s_bpm`` (the time-weighted
+rate of the last minute, what a medic would count; null when less than half of it was
+measured) and ``rr_60s_ci_bpm``, ``rr_60s`` (its time, measured share, apnea seconds and
+gaps; ``rrmon.breathing.aggregate.minute_rate``), ``respiratory_distress`` (true | false
+| null when unknown; ``rrmon.triage.start``). Reports hold no image data.
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ def build_report(
         "input": input_name,
         "status": status,
         "rr_bpm": rounded(rr, 2),
+        "rr_ci_bpm": rounded(own.rr_ci_bpm, 2),
         "breathing": own.breathing,
         **minute_fields(own),
         "events": [e.to_dict() for e in own.events],
@@ -167,6 +170,7 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
         "roi": _roi(subject, rec),
         "status": _status(log.windows, rr, subject),
         "rr_bpm": rounded(rr, 2),
+        "rr_ci_bpm": rounded(log.rr_ci_bpm, 2),
         "breathing": breathing,
         "triage": triage_hint(breathing, minute["rr_60s_bpm"]),
         **minute,
@@ -178,10 +182,12 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
 
 
 def minute_fields(log: WindowLog) -> dict[str, Any]:
-    """``rr_60s_bpm``, ``rr_60s`` and ``respiratory_distress`` of the run's last minute."""
+    """``rr_60s_bpm``, ``rr_60s_ci_bpm``, ``rr_60s`` and ``respiratory_distress`` of the
+    run's last minute."""
     minute = log.minute_rate()
     return {
         "rr_60s_bpm": rounded(minute.rr_bpm if minute else None, 2),
+        "rr_60s_ci_bpm": rounded(minute.rr_ci_bpm if minute else None, 2),
         "rr_60s": minute.to_dict() if minute else None,
         "respiratory_distress": respiratory_distress(log.breathing, minute),
     }

@@ -8,7 +8,9 @@ SQI-weighted median (paper §III-E) over the accepted windows that end within th
 aggregates a whole recording; the horizon is what makes the same rule follow a rate that
 changes during a session. Each window update also carries the rate a medic counting
 the last minute would count (``rr_60s_bpm``, ``rr_60s``: ``rrmon.breathing.aggregate.minute_rate``,
-the function the report uses) and ``respiratory_distress`` (``rrmon.triage.start``).
+the function the report uses) and ``respiratory_distress`` (``rrmon.triage.start``). Every
+rate carries its 90 % half-width beside it (``rr_ci_bpm``, ``rolling_rr_ci_bpm``,
+``rr_60s_ci_bpm``; ``rrmon.breathing.uncertainty``).
 
 Updates are dictionaries (``kind`` = ``window``; source events, breathing events (an
 apnea or hypopnea the moment it is confirmed, and again when breathing resumes) and
@@ -34,6 +36,7 @@ from rrmon.breathing.aggregate import (
     WindowLog,
     decide_status,
     minute_rate,
+    rolling_ci,
     rolling_rr,
     verdict_of,
 )
@@ -102,13 +105,14 @@ class Monitor:
         self.t_s = 0.0  # session time of the newest frame
         self.updates = 0
         self.rolling: float | None = None
+        self.rolling_ci: float | None = None  # its 90 % half-width
         self.events: list[Record] = []
         self.source_ended = False
         # accepted windows of the horizon, per person (None: the single subject)
         self._recent: dict[int | None, deque[tuple[float, WindowResult]]] = {}
         # the last minute of accepted windows (start, end, rate) and apneas, per person,
         # in session seconds (``minute_rate``)
-        self._minute: dict[int | None, deque[tuple[float, float, float]]] = {}
+        self._minute: dict[int | None, deque[tuple[float, float, float, float | None]]] = {}
         self._apneas: dict[int | None, dict[int, tuple[float, float | None]]] = {}
         # each person's last windows' breathing, for the report's verdict rule (verdict_of)
         self._breathing: dict[int | None, deque[str]] = {}
@@ -212,12 +216,12 @@ class Monitor:
         seg = seg or self.segment
         off = self._offset(seg)
         start, end = w.start_s + off, w.end_s + off
-        rolling, n = self._rolling(w, end)
+        rolling, n, rolling_ci_bpm = self._rolling(w, end)
         seg.log.add(w)
         minute_fields = self._minute_fields(w, off, end)
         primary = seg.engine.subject
         if primary is None or w.person_id == primary.track_id:
-            self.rolling = rolling
+            self.rolling, self.rolling_ci = rolling, rolling_ci_bpm
         self.updates += 1
         rec = {
             "kind": "window",
@@ -228,6 +232,7 @@ class Monitor:
             "modality": str(seg.modality),
             **{k: v for k, v in w.to_dict().items() if k not in ("start_s", "end_s")},
             "rolling_rr_bpm": rounded(rolling, 2),
+            "rolling_rr_ci_bpm": rounded(rolling_ci_bpm, 2),
             "rolling_windows": n,
             "horizon_s": self.horizon_s,
             **minute_fields,
@@ -240,21 +245,22 @@ class Monitor:
             self._robot(w.camera_moving, end)
         return rec
 
-    def _rolling(self, w: WindowResult, end: float) -> tuple[float | None, int]:
-        """The rolling rate of ``w``'s person after ``w`` (paper §III-E over the horizon)
-        and the number of windows it is drawn from."""
+    def _rolling(self, w: WindowResult, end: float) -> tuple[float | None, int, float | None]:
+        """The rolling rate of ``w``'s person after ``w`` (paper §III-E over the horizon),
+        the number of windows it is drawn from and its 90 % half-width."""
         recent = self._recent.setdefault(w.person_id, deque())
         recent.append((end, w))
         while recent and recent[0][0] <= end - self.horizon_s:
             recent.popleft()
         rolling, n = rolling_rr(recent, end, self.horizon_s)
-        return rolling, n
+        return rolling, n, rolling_ci(recent, end, self.horizon_s)
 
     def _minute_fields(self, w: WindowResult, offset: float, end: float) -> Record:
-        """``rr_60s_bpm``, ``rr_60s`` and ``respiratory_distress`` after window ``w``."""
+        """``rr_60s_bpm``, ``rr_60s_ci_bpm``, ``rr_60s`` and ``respiratory_distress`` after
+        window ``w``."""
         spans = self._minute.setdefault(w.person_id, deque())
         if w.accepted and w.rr_bpm is not None:
-            spans.append((w.start_s + offset, end, w.rr_bpm))
+            spans.append((w.start_s + offset, end, w.rr_bpm, w.rr_ci_bpm))
         while spans and spans[0][1] <= end - MINUTE_S:
             spans.popleft()
         apneas = self._apneas.setdefault(w.person_id, {})
@@ -270,6 +276,7 @@ class Monitor:
         self._minute_rr[w.person_id] = minute.rr_bpm
         return {
             "rr_60s_bpm": rounded(minute.rr_bpm, 2),
+            "rr_60s_ci_bpm": rounded(minute.rr_ci_bpm, 2),
             "rr_60s": minute.to_dict(),
             "breathing_verdict": breathing,
             "triage": triage_hint(breathing, minute.rr_bpm),
@@ -392,6 +399,7 @@ class Monitor:
                     "ended_by": ended_by,
                     "updates": self.updates,
                     "rolling_rr_bpm": rounded(self.rolling, 2),
+                    "rolling_rr_ci_bpm": rounded(self.rolling_ci, 2),
                     "horizon_s": self.horizon_s,
                     "source_events": self.events,
                     "modality_switches": [s.to_dict() for s in switches],
