@@ -30,6 +30,22 @@ def ctrl_c_is_handled() -> Iterator[None]:
 
 
 @pytest.fixture(scope="session", autouse=True)
+def own_state_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """rrmon's state (the outboxes, the mission's casualty counter: ``rrmon.sinks.outbox``)
+    in a folder of the test session's own, for the commands the tests start too: a test
+    never numbers a user's casualties or replays a user's reports."""
+    import os
+
+    before = os.environ.get("XDG_STATE_HOME")
+    os.environ["XDG_STATE_HOME"] = str(tmp_path_factory.mktemp("state"))
+    yield
+    if before is None:
+        del os.environ["XDG_STATE_HOME"]
+    else:
+        os.environ["XDG_STATE_HOME"] = before
+
+
+@pytest.fixture(scope="session", autouse=True)
 def pose_onnx() -> Path:
     """The bundled weights' ONNX export, made before any test that analyses needs it.
 

@@ -499,10 +499,10 @@ def test_monitor_writes_posts_and_keeps_the_same_reports(
     cmd += ["--casualty-reports", str(lines), "--location", "48.1,11.5", "--system", "1"]
     cmd += ["--report-url", ep.url, "--report-token-file", str(tmp_path / "token")]
     cmd += ["--report-outbox", str(tmp_path / "outbox"), "--json", str(tmp_path / "r.json")]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([*cmd, "--new-mission"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     written = [json.loads(line) for line in lines.read_text().splitlines()]
-    assert {r["casualty_id"] for r in written} == {1, 2, 3}
+    assert {r["casualty_id"] for r in written} == {1, 2, 3}  # a new mission counts from 1
     assert all(report_errors(r) == [] and r["system"] == "1" for r in written)
     posted = list(ep.stored.values())
 
@@ -515,8 +515,35 @@ def test_monitor_writes_posts_and_keeps_the_same_reports(
     assert [aged(r) for r in posted] == [aged(r) for r in written]  # the same, in order, once
     for p, w in zip(posted, written, strict=True):  # sent after it was written: older
         assert all(a >= b >= 0 for a, b in zip(ages(p), ages(w), strict=True))
-    summary = json.loads((tmp_path / "r.json").read_text())["casualty_reports"]
+    report = json.loads((tmp_path / "r.json").read_text())
+    summary = report["casualty_reports"]
     assert summary["reports"] == len(written) and summary["http"]["pending"] == 0
+    assert sorted(report["casualty_ids"]["ids"].values()) == [1, 2, 3]
+
+
+@pytest.mark.slow
+def test_the_next_session_of_a_mission_numbers_its_casualties_on(tmp_path: Path) -> None:
+    """Issue 33, item 15: two monitor sessions with ``--people all`` both numbered their
+    casualties from 1, for different people; the mission's counter goes on, and
+    ``--new-mission`` starts it again."""
+    video = tmp_path / "two.mp4"
+    sim = [sys.executable, "-m", "rrmon", "simulate", str(video), "--people", "2"]
+    sim += ["--resolution", "640x360", "--fps", "10", "--duration", "45"]
+    subprocess.run(sim, check=True, capture_output=True, timeout=600)
+    env = os.environ | {"XDG_STATE_HOME": str(tmp_path / "state")}
+
+    def session(name: str, *extra: str) -> set[int]:
+        lines = tmp_path / f"{name}.jsonl"
+        cmd = [sys.executable, "-m", "rrmon", "monitor", str(video), "--people", "all", "-q"]
+        cmd += ["--casualty-reports", str(lines), "--location", "48.1,11.5", *extra]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        assert proc.returncode == 0, proc.stderr
+        return {json.loads(line)["casualty_id"] for line in lines.read_text().splitlines()}
+
+    assert session("first") == {1, 2}
+    assert session("second") == {3, 4}
+    assert session("third", "--new-mission") == {1, 2}
+    assert (tmp_path / "state" / "rrmon" / "casualty_ids").read_text().strip() == "2"
 
 
 def test_reporter_reports_a_move_but_not_a_jitter() -> None:
@@ -774,3 +801,21 @@ def test_analyze_reports_take_the_missions_ids(tmp_path: Path) -> None:
     people = [{"id": 1, "rr_60s_bpm": 14.0, "respiratory_distress": False, "rr_60s": None}]
     (r,) = reports_from({"people": people}, ids=ids)
     assert r["casualty_id"] == 2
+
+
+def test_a_new_mission_counts_from_one_again(tmp_path: Path) -> None:
+    from rrmon.sinks.outbox import MissionIds
+
+    counter = tmp_path / "casualty_ids"
+    first = MissionIds(counter)
+    assert [first(5), first(6), first(5)] == [1, 2, 1]
+    second = MissionIds(counter)
+    second.reset()
+    assert second(6) == 1 and second.assigned == {6: 1} and second.error is None
+
+
+def test_new_mission_without_a_report_or_board_is_a_usage_error(tmp_path: Path) -> None:
+    video = tmp_path / "none.mp4"
+    cmd = [sys.executable, "-m", "rrmon", "monitor", str(video), "--new-mission"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--new-mission applies to" in proc.stderr, proc.stderr

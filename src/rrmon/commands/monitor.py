@@ -98,6 +98,7 @@ def monitor_command(
     report_url: opt.ReportUrl = None,
     report_token_file: opt.ReportTokenFile = None,
     report_outbox: opt.ReportOutbox = None,
+    new_mission: opt.NewMission = False,
     fix_topic: opt.LiveFixTopic = None,
     camera_info_topic: opt.LiveCameraInfoTopic = None,
     heading: opt.Heading = None,

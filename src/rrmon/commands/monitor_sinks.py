@@ -68,11 +68,17 @@ class LiveOptions:
     board_token: str | None
     quiet: bool
     realtime: bool
+    new_mission: bool = False
 
     @property
     def reporting(self) -> bool:
         """Whether casualty reports go anywhere (a file, a URL)."""
         return self.casualty_reports is not None or self.delivery is not None
+
+    @property
+    def numbering(self) -> bool:
+        """Whether casualties get the mission's ids (reports or the board)."""
+        return self.reporting or self.board is not None
 
 
 def check_live_options(params: dict[str, Any], inputs: list[str]) -> LiveOptions:
@@ -95,10 +101,13 @@ def check_live_options(params: dict[str, Any], inputs: list[str]) -> LiveOptions
         from rrmon.sinks.ros2 import namespace_prefix
 
         namespace_prefix(ros2.namespace)  # a name ROS 2 refuses: exit 2 now, not later
-    return LiveOptions(
+    live = LiveOptions(
         p["jsonl"], ros2, foxglove, p["mcap"], p["casualty_reports"], delivery, board,
-        board_token, p["quiet"], p["realtime"],
+        board_token, p["quiet"], p["realtime"], p["new_mission"],
     )  # fmt: skip
+    if live.new_mission and not live.numbering:
+        raise UsageError("--new-mission applies to --casualty-reports, --report-url and --board")
+    return live
 
 
 def check_ros2(inputs: list[str], transport: str, qos: str | None, namespace: str | None) -> Ros2:
@@ -156,6 +165,7 @@ class LiveSinks:
         self.board: Any = None
         self.board_state: Any = None  # the board's cards, a sink of the session
         self.placing = False  # casualties placed from the robot's fixes (--fix-topic)
+        self.ids: Any = None  # the mission's casualty ids (rrmon.sinks.outbox.MissionIds)
 
     def open_first(self, stack: ExitStack, fix_topic: str | None, info_topic: str | None) -> None:
         """``--jsonl`` and the live fixes, before the images: a file another session
@@ -193,6 +203,12 @@ class LiveSinks:
                 self.console.print(
                     f"Foxglove live view: {self.fox.url} (Open connection → Foxglove WebSocket)"
                 )
+        if self.live.numbering:
+            from rrmon.sinks.outbox import MissionIds
+
+            self.ids = MissionIds()
+            if self.live.new_mission:
+                self.ids.reset()
         if self.live.reporting:
             self._open_reporter()
         if self.live.board is not None:
@@ -227,6 +243,7 @@ class LiveSinks:
             location=self.triage.where,
             locate=self._locate if self.placing else None,
             source_t0=lambda: self._session().t0,
+            ids=self.ids,
         )
         self.sinks.append(self.reporter)
 
@@ -236,7 +253,7 @@ class LiveSinks:
         from rrmon.triage.board.state import CasualtyBoard
 
         assert self.live.board is not None
-        state = self.board_state = CasualtyBoard()
+        state = self.board_state = CasualtyBoard(self.ids)
         self.board = BoardServer(state, *self.live.board, token=self.live.board_token)
         stack.callback(self.board.close)
         self.sinks.append(state)
@@ -312,6 +329,12 @@ class LiveSinks:
         if self.board is not None:
             report["board"] = {"url": self.board.url, "token": self.board.token is not None}
             found += self.board_state.warnings
+        if self.ids is not None:
+            report["casualty_ids"] = {
+                "counter": str(self.ids.path),
+                "ids": {str(pid): cid for pid, cid in sorted(self.ids.assigned.items())},
+            }
+            found += [self.ids.error] if self.ids.error else []
         if self.fox is not None:
             found += self.fox.warnings
         failed = [

@@ -249,6 +249,14 @@ ReportTokenFile = Annotated[
     Path | None,
     option(REPORTS, "File holding the --report-url bearer token.", "--report-token-file"),
 ]
+NewMission = Annotated[
+    bool,
+    option(
+        REPORTS,
+        "Number casualties from 1 again (else a mission's sessions go on counting).",
+        "--new-mission",
+    ),
+]
 ReportOutbox = Annotated[
     Path | None,
     option(

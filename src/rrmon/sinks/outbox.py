@@ -242,6 +242,26 @@ class MissionIds:
         self._ids: dict[int, int] = {}
         self._lock = threading.Lock()
 
+    def reset(self) -> None:
+        """Start a new mission: the next casualty is 1 (``--new-mission``). Where the
+        counter cannot be removed, ``error`` says so and the ids go on."""
+        with self._lock:
+            self._ids.clear()
+            try:
+                self.path.unlink(missing_ok=True)
+            except OSError as exc:
+                self.error = (
+                    f"casualty ids: the mission's counter {self.path} cannot be reset "
+                    f"({_why(exc)}); ids go on from the last session's"
+                )
+                log.warning(self.error)
+
+    @property
+    def assigned(self) -> dict[int, int]:
+        """This session's person ids and the casualty ids they were given."""
+        with self._lock:
+            return dict(self._ids)
+
     def __call__(self, person_id: int) -> int:
         with self._lock:
             if person_id not in self._ids:
