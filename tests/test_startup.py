@@ -53,3 +53,28 @@ def test_help_and_usage_errors_do_not_import_the_heavy_stack(args):
         assert code == 0 and "Usage" in text
     else:
         assert code != 0 and "--no-such-option" in text
+
+
+BLAS_THREADS = r"""
+import json, os
+import rrmon
+import numpy as np
+from numpy.linalg import svd
+print(json.dumps(os.environ.get("OPENBLAS_NUM_THREADS")))
+"""
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "1"), ("2", "2")])
+def test_rrmon_asks_blas_for_one_thread_unless_told(given: str | None, expected: str) -> None:
+    """Issue 34: small SVDs on a BLAS spread over two busy cores took 30 ms, not 0.8 ms;
+    importing rrmon sets one thread before numpy loads its BLAS, and a user's own setting
+    stays."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS",)}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    proc = subprocess.run(
+        [sys.executable, "-c", BLAS_THREADS], capture_output=True, text=True, env=env, check=True
+    )
+    assert json.loads(proc.stdout) == expected
