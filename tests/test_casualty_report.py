@@ -106,6 +106,19 @@ def test_reports_from_an_analysis_report() -> None:
     assert reports_from(nobody) == []
 
 
+def test_an_uncertain_rate_is_never_a_casualtys_rate() -> None:
+    """Issue 31, item 3: an ``uncertain`` minute keeps its rate in the report, not in a
+    casualty report; the distress verdict still goes."""
+    minute = {"t_s": 70.0, "observed_from_s": 10.0}
+    entry = {"rr_60s_status": "uncertain", "rr_60s_bpm": 16.2, "rr_60s": minute,
+             "respiratory_distress": False}  # fmt: skip
+    (report,) = reports_from(entry)
+    assert "rr" not in report and report["respiratory_distress"] == 0
+    (report,) = reports_from({**entry, "rr_60s_status": "ok"})
+    assert report["rr"]["value"] == 16
+    assert reports_from({**entry, "respiratory_distress": None}) == []
+
+
 # ----------------------------------------------------------------- the systems layout
 
 SYSTEMS = {
@@ -261,7 +274,7 @@ def test_three_simulated_casualties_give_three_valid_reports(tmp_path: Path) -> 
     out = tmp_path / "reports.json"
     cmd = [sys.executable, "-m", "rrmon", "analyze", str(video), "--people", "all", "-q"]
     cmd += ["--casualty-report", str(out), "--location", "48.1,11.5,520", "--system", "2"]
-    cmd += ["--casualty-format", "scorer"]
+    cmd += ["--casualty-format", "scorer", "--platform", "dtc"]  # the challenge's 3 BPM
     cmd += ["--json", str(tmp_path / "report.json")]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr

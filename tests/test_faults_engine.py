@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_live_data import SHAPE, breathing_frames
 
-from rrmon.breathing.aggregate import WindowLog
+from rrmon.breathing.aggregate import RATED, WindowLog
 from rrmon.config import Modality, load_profile
 from rrmon.engine import Engine, run
 from rrmon.frames import ArrayFrame
@@ -274,7 +274,7 @@ def test_small_backward_jitter_is_dropped_and_a_clock_reset_is_rebased() -> None
     starts = [w["start_s"] for w in report["windows"]]
     assert starts == sorted(starts) and len(starts) >= 8
     assert report["frames_dropped"] > 0
-    assert report["status"] == "ok"
+    assert report["rr_bpm"] is not None and report["status"] in RATED  # a rate, with its interval
     assert report["rr_bpm"] == pytest.approx(15.0, abs=0.5)
 
 

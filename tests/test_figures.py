@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pytest
 
 from rrmon.breathing.presence import Event
 from rrmon.breathing.result import WindowResult
@@ -61,5 +62,28 @@ def test_the_legend_is_clear_of_the_apnea_label() -> None:
         assert not box.overlaps(label.get_window_extent(renderer))
         assert not box.overlaps(ax.get_window_extent(renderer))  # below the panel
         assert box.x1 <= fig.bbox.x1 and box.y0 >= 0  # and inside the figure
+    finally:
+        plt.close(fig)
+
+
+def test_the_rate_trace_is_shaded_by_its_interval() -> None:
+    """Issue 31, item 7: each accepted window's rate ± its 90 % half-width on the rate
+    axis, the run's interval and status in the title."""
+    import dataclasses
+
+    from matplotlib.collections import PolyCollection
+
+    wins = [dataclasses.replace(w, rr_ci_bpm=0.8) if w.accepted else w for w in _windows()]
+    fig = signals_figure(wins, "demo", 16.7, [APNEA], rr_ci_bpm=4.6, status="uncertain")
+    try:
+        main, rate = fig.axes
+        bands = [c for c in rate.collections if isinstance(c, PolyCollection)]
+        assert bands, "no interval shaded around the rate trace"
+        lo, hi = (
+            bands[0].get_paths()[0].vertices[:, 1].min(),
+            bands[0].get_paths()[0].vertices[:, 1].max(),
+        )
+        assert (lo, hi) == pytest.approx((16.7 - 0.8, 16.7 + 0.8))
+        assert "RR 16.7 ± 4.6 BPM (uncertain)" in main.get_title()
     finally:
         plt.close(fig)

@@ -184,5 +184,5 @@ def test_the_terminal_summary_has_a_line_for_each_person(capsys) -> None:
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("person ")]
     assert len(lines) == len(report["people"]) == len(RATES)
     for line, p in zip(lines, report["people"], strict=True):
-        assert line.startswith(f"person {p['id']}: {p['rr_bpm']:.1f} BPM")
+        assert line.startswith(f"person {p['id']}: {p['rr_bpm']:.1f} ± {p['rr_ci_bpm']:.1f} BPM")
         assert f"triage: {p['triage']}" in line

@@ -78,3 +78,9 @@ def test_the_summary_explains_its_failure_stage(capsys: pytest.CaptureFixture) -
 def test_nothing_to_explain_prints_no_footnote(capsys: pytest.CaptureFixture) -> None:
     print_summary({**_report(), "failure_stage": None})
     assert "reasons (" not in capsys.readouterr().out
+
+
+def test_an_uncertain_rate_is_shown_with_its_interval(capsys: pytest.CaptureFixture) -> None:
+    print_summary({**_report(), "status": "uncertain", "rr_ci_bpm": 4.61})
+    out = capsys.readouterr().out
+    assert "RR: 16.7 ± 4.6 BPM   status: uncertain" in out

@@ -17,6 +17,7 @@ from rrmon.breathing.aggregate import (
     UNSEEN_BPM,
     WindowLog,
     aggregate_ci,
+    decide_status,
     minute_rate,
     window_minute_rate,
 )
@@ -185,6 +186,34 @@ def test_windows_that_disagree_widen_the_session_interval_to_their_spread() -> N
         log.add(_window(i, 15.0 if i < 7 else 10.0, 0.5))
     assert log.rr_bpm == 15.0
     assert log.rr_bpm - log.rr_ci_bpm <= 10.0  # the deep phase's rate is inside
+
+
+def test_one_lonely_accepted_window_among_rejected_ones_is_uncertain_not_ok() -> None:
+    """Issue 31's known answer: a session's rate is as good as its loneliest window."""
+    lonely, clean = WindowLog(), WindowLog()
+    for i in range(12):
+        lonely.add(_window(i, 15.0 if i == 6 else None, 1.0 if i == 6 else None))
+        clean.add(_window(i, 15.0 + 0.1 * (i % 3), 0.8))
+    for log, status in ((lonely, "uncertain"), (clean, "ok")):
+        got = decide_status(log.windows, log.rr_bpm, subject_found=True,
+                            rr_ci=log.rr_ci_bpm, tolerance_bpm=2.0)  # fmt: skip
+        assert got == status, (log.rr_bpm, log.rr_ci_bpm)
+    assert lonely.rr_bpm == 15.0  # the rate is kept, with its interval
+    assert decide_status(clean.windows, 15.0, subject_found=True, rr_ci=None,
+                         tolerance_bpm=2.0) == "uncertain"  # fmt: skip
+    # without a tolerance, the paper's rule: every rate is ok
+    assert decide_status(lonely.windows, 15.0, subject_found=True, rr_ci=5.0) == "ok"
+
+
+def test_the_tolerance_is_2_bpm_by_default_3_in_the_dtc_profile_and_checked() -> None:
+    from rrmon.errors import ConfigError
+
+    assert load_profile().rate.ok_tolerance_bpm == 2.0
+    assert load_profile("spot").rate.ok_tolerance_bpm == 2.0
+    assert load_profile("dtc").rate.ok_tolerance_bpm == 3.0
+    assert load_profile(overrides={"rate": {"ok_tolerance_bpm": 1.5}}).rate.ok_tolerance_bpm == 1.5
+    with pytest.raises(ConfigError, match="ok_tolerance_bpm"):
+        load_profile(overrides={"rate": {"ok_tolerance_bpm": 0.0}})
 
 
 def test_the_minute_interval_widens_by_what_it_did_not_see() -> None:

@@ -32,7 +32,7 @@ class Modality(StrEnum):
     LOWLIGHT = "lowlight"
 
 
-PLATFORMS = ("generic", "spot", "vision60", "husky")
+PLATFORMS = ("generic", "spot", "vision60", "husky", "dtc")
 AUTO = "auto"  # --modality auto: choose by the brightness rule (paper §III-A)
 MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
 
@@ -201,6 +201,13 @@ class RateConfig(_Strict):
         default=0.1, ge=0.0, le=1.0, description="subharmonic power needed, share of peak"
     )
     horizon_s: float = Field(default=60.0, gt=0.0, le=86_400.0, description="live rolling RR")
+    ok_tolerance_bpm: float = Field(
+        default=2.0,
+        gt=0.0,
+        le=15.0,
+        description="status ok only where the rate's 90 % half-width is within this "
+        "(BPM), else uncertain (issue 31)",
+    )
 
 
 class BreathingConfig(_Strict):

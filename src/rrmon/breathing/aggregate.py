@@ -28,7 +28,19 @@ from rrmon.breathing.uncertainty import covered, minute_ci, session_ci
 from rrmon.breathing.window import WindowResult
 from rrmon.signal.reasons import Reason
 
-STATUSES = ("ok", "no_reliable_signal", "no_person", "too_short", "low_frame_rate", "source_lost")
+STATUSES = (
+    "ok",
+    "uncertain",
+    "no_reliable_signal",
+    "no_person",
+    "too_short",
+    "low_frame_rate",
+    "source_lost",
+)
+# A rate is ``ok`` only where its 90 % half-width is within the tolerance (issue 31, item
+# 3): ``rate.ok_tolerance_bpm``, 2 BPM by default, 3 in the DTC profile (the challenge's).
+UNCERTAIN = "uncertain"
+RATED = ("ok", UNCERTAIN)  # the statuses that carry a rate
 
 
 def weighted_median(values: Sequence[float], weights: Sequence[float]) -> float | None:
@@ -265,6 +277,19 @@ def window_minute_rate(
     return minute_rate(spans, apneas, t_s, horizon_s)
 
 
+def rate_status(rr: float | None, rr_ci: float | None, tolerance_bpm: float) -> str | None:
+    """``ok`` where the rate ``rr`` has a 90 % half-width ``rr_ci`` within
+    ``tolerance_bpm``, ``uncertain`` where it has a wider one or none, None without a rate
+    (issue 31, item 3; ``decide_status`` and the last minute's ``rr_60s_status``).
+
+    >>> rate_status(14.0, 1.2, 2.0), rate_status(14.0, 2.7, 2.0), rate_status(None, None, 2.0)
+    ('ok', 'uncertain', None)
+    """
+    if rr is None:
+        return None
+    return "ok" if rr_ci is not None and rr_ci <= tolerance_bpm else UNCERTAIN
+
+
 def decide_status(
     windows: Sequence[WindowResult],
     rr: float | None,
@@ -272,13 +297,27 @@ def decide_status(
     subject_found: bool,
     failure_stage: str | None = None,
     source_lost: bool = False,
+    rr_ci: float | None = None,
+    tolerance_bpm: float | None = None,
 ) -> str:
     """The status for ``windows`` and their aggregate ``rr``, in order of precedence.
 
     The report passes every window of a run and its rate; the monitor the latest window
     and the rolling rate. ``subject_found``: a chest ROI was found; ``failure_stage``:
     where the pose stage failed before one was (``pose_detection`` or
-    ``keypoint_alignment``).
+    ``keypoint_alignment``). With a ``tolerance_bpm`` a rate is ``ok`` only where its
+    90 % half-width ``rr_ci`` is within it, else ``uncertain`` (the rate and its interval
+    are still reported; no interval is no certainty). Without one, every rate is ``ok``
+    (the paper's rule).
+
+    Examples
+    --------
+    >>> from rrmon.breathing.window import WindowResult
+    >>> w = WindowResult(0, 0.0, 15.0, True, 15.0, 0.5, 0.3, 5, 0.5, 1, "", "", 15)
+    >>> decide_status([w], 15.0, subject_found=True, rr_ci=1.2, tolerance_bpm=2.0)
+    'ok'
+    >>> decide_status([w], 15.0, subject_found=True, rr_ci=4.6, tolerance_bpm=2.0)
+    'uncertain'
     """
     if source_lost:
         return "source_lost"
@@ -287,7 +326,7 @@ def decide_status(
     if all(w.reason == Reason.LOW_FRAME_RATE for w in windows):
         return "low_frame_rate"  # below window.min_fps: unusable, no number
     if rr is not None:
-        return "ok"
+        return "ok" if tolerance_bpm is None else rate_status(rr, rr_ci, tolerance_bpm)
     if not subject_found and failure_stage in (None, "pose_detection"):
         return "no_person"
     return "no_reliable_signal"

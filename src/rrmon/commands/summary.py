@@ -32,7 +32,8 @@ def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
     rr = report["rr_bpm"]
     n = len(report["windows"])
     acc = sum(w["accepted"] for w in report["windows"])
-    console.print(f"RR: {_rate(rr)}   status: [bold]{report['status']}[/]")
+    rate = _rate(rr, report.get("rr_ci_bpm"), report["status"])
+    console.print(f"RR: {rate}   status: [bold]{report['status']}[/]")
     console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
     console.print(f"modality: {report['modality']} — {report['modality_reason']}")
     if report.get("failure_stage"):
@@ -79,8 +80,12 @@ def print_reasons(codes: Iterable[str | None]) -> None:
         console.print(f"  {escape(line)}", highlight=False)
 
 
-def _rate(rr: float | None) -> str:
-    return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
+def _rate(rr: float | None, ci: float | None = None, status: str = "ok") -> str:
+    """A rate with its 90 % interval: green when ``ok``, yellow when ``uncertain``."""
+    if rr is None:
+        return "[bold yellow]no rate[/]"
+    style = "bold green" if status == "ok" else "bold yellow"
+    return f"[{style}]{rr:.1f}{'' if ci is None else f' ± {ci:.1f}'} BPM[/]"
 
 
 def _events(events: list[dict[str, Any]], indent: str) -> None:
@@ -113,7 +118,8 @@ def print_breathing(report: dict[str, Any]) -> None:
     _events(report["events"], "  ")
     for p in report.get("people", []):
         console.print(
-            f"person {p['id']}: {_rate(p['rr_bpm'])}   status: {p['status']}   "
+            f"person {p['id']}: {_rate(p['rr_bpm'], p.get('rr_ci_bpm'), p['status'])}   "
+            f"status: {p['status']}   "
             f"breathing: {p['breathing']}   triage: {p['triage']}   {_minute(p)}",
             highlight=False,
         )

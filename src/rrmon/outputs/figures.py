@@ -29,6 +29,8 @@ def draw_signal_panel(
     title: str = "",
     rr_bpm: float | None = None,
     events: Sequence[Event] = (),
+    rr_ci_bpm: float | None = None,
+    status: str | None = None,
 ) -> None:
     """The breathing signal over time in its own units; rejected windows shaded red.
 
@@ -40,6 +42,11 @@ def draw_signal_panel(
     apnea is marked hollow and grey, its rate in brackets: the apnea has no breaths
     whatever a window over it says (as ``rr_60s`` counts it), so no rate is claimed
     inside the hatching.
+
+    On a second axis (right, BPM) the rate trace: each accepted window's rate over its
+    stretch, shaded by its 90 % interval ``rr ± rr_ci_bpm`` (issue 31, item 7); the run's
+    rate ``rr_bpm ± rr_ci_bpm`` as a dashed line in a light band, and in the title with
+    its ``status`` where that is not ``ok`` (``uncertain``: wider than the tolerance).
     """
     traces = [(w.trace_t, w.trace_y) for w in windows if w.trace_t.size]
     top = 1.0
@@ -69,6 +76,7 @@ def draw_signal_panel(
                 continue
             ax.plot([mid], [1.05 * top], marker="v", color="tab:green", ms=4)
             ax.annotate(f"{w.rr_bpm:.1f}", (mid, 1.12 * top), ha="center", fontsize=6)
+    _rate_trace(ax, windows, apneas, rr_bpm, rr_ci_bpm)
     for e in events:
         colour = "tab:purple" if e.type == "apnea" else "tab:orange"
         stop = e.end_s if e.end_s is not None else end
@@ -79,8 +87,49 @@ def draw_signal_panel(
     ax.set_ylabel("breathing signal (intensity)")
     label = title
     if rr_bpm is not None:
-        label += f"  RR {rr_bpm:.1f} BPM"
+        ci = "" if rr_ci_bpm is None else f" ± {rr_ci_bpm:.1f}"
+        label += f"  RR {rr_bpm:.1f}{ci} BPM"
+        if status is not None and status != "ok":
+            label += f" ({status})"
     ax.set_title(label.strip(), fontsize=9)
+
+
+RATE_COLOUR = "tab:green"
+
+
+def _rate_trace(
+    ax: plt.Axes,
+    windows: Sequence[WindowResult],
+    apneas: Sequence[tuple[float, float]],
+    rr_bpm: float | None,
+    rr_ci_bpm: float | None,
+) -> None:
+    """The accepted windows' rates (outside apneas) on a twin axis, each over its stretch
+    and shaded by its interval; the run's rate and interval across the panel."""
+    xs: list[float] = []
+    ys: list[float] = []
+    cis: list[float] = []
+    for w in windows:
+        if not w.accepted or w.rr_bpm is None or w.rr_ci_bpm is None:
+            continue
+        lo, hi = (w.trace_t[0], w.trace_t[-1]) if w.trace_t.size else (w.start_s, w.end_s)
+        if any(a <= (lo + hi) / 2 <= b for a, b in apneas):
+            continue
+        xs += [float(lo), float(hi), np.nan]
+        ys += [w.rr_bpm, w.rr_bpm, np.nan]
+        cis += [w.rr_ci_bpm, w.rr_ci_bpm, np.nan]
+    if not xs and (rr_bpm is None or rr_ci_bpm is None):
+        return
+    rate = ax.twinx()
+    if xs:
+        x, y, c = np.array(xs), np.array(ys), np.array(cis)
+        rate.plot(x, y, color=RATE_COLOUR, lw=1.2)
+        rate.fill_between(x, y - c, y + c, color=RATE_COLOUR, alpha=0.2, lw=0)
+    if rr_bpm is not None and rr_ci_bpm is not None:
+        rate.axhline(rr_bpm, color=RATE_COLOUR, ls="--", lw=0.8)
+        rate.axhspan(rr_bpm - rr_ci_bpm, rr_bpm + rr_ci_bpm, color=RATE_COLOUR, alpha=0.07)
+    rate.set_ylabel("RR ± 90 % interval (BPM)", color=RATE_COLOUR, fontsize=8)
+    rate.tick_params(axis="y", labelcolor=RATE_COLOUR, labelsize=7)
 
 
 def save_signals_png(
@@ -90,13 +139,15 @@ def save_signals_png(
     rr_bpm: float | None,
     events: Sequence[Event] = (),
     rows: Sequence[tuple[str, Sequence[WindowResult], float | None, Sequence[Event]]] = (),
+    rr_ci_bpm: float | None = None,
+    status: str | None = None,
 ) -> Path:
     """``signals.png``: one panel as in the paper's signal figure, events marked.
 
     With ``rows`` (``--people all``: a title, windows, rate and events per person) one
     panel per person instead.
     """
-    fig = signals_figure(windows, title, rr_bpm, events, rows)
+    fig = signals_figure(windows, title, rr_bpm, events, rows, rr_ci_bpm, status)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
@@ -106,8 +157,10 @@ def save_signals_png(
 LEGEND = (
     "each stretch = a window's newest step: red = rejected, ▼ = accepted, its RR (BPM);"
     " hatched = apnea / hypopnea; grey ▽ (RR) = accepted inside an apnea, no breaths counted"
+    "\ngreen (right axis) = each accepted window's RR, shaded ± its 90 % interval; dashed ="
+    " the run's RR, its interval lighter"
 )
-LEGEND_IN = 0.3  # inches below the panels for the legend, clear of every label in them
+LEGEND_IN = 0.45  # inches below the panels for the legend, clear of every label in them
 
 
 def signals_figure(
@@ -116,14 +169,19 @@ def signals_figure(
     rr_bpm: float | None,
     events: Sequence[Event] = (),
     rows: Sequence[tuple[str, Sequence[WindowResult], float | None, Sequence[Event]]] = (),
+    rr_ci_bpm: float | None = None,
+    status: str | None = None,
 ) -> plt.Figure:
     """The figure ``save_signals_png`` writes: the panels, and the legend below them
-    (outside every panel, so no event's label or trace covers it)."""
-    panels = list(rows) or [(title, windows, rr_bpm, events)]
+    (outside every panel, so no event's label or trace covers it). ``rr_ci_bpm`` and
+    ``status`` are the single panel's run's (``draw_signal_panel``)."""
+    panels = [(*r, None, None) for r in rows] or [
+        (title, windows, rr_bpm, events, rr_ci_bpm, status)
+    ]
     height = 3.2 * len(panels) + LEGEND_IN
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, height), dpi=110, squeeze=False)
-    for a, (label, ws, rr, evs) in zip(axes[:, 0], panels, strict=True):
-        draw_signal_panel(a, ws, label, rr, evs)
+    for a, (label, ws, rr, evs, ci, st) in zip(axes[:, 0], panels, strict=True):
+        draw_signal_panel(a, ws, label, rr, evs, ci, st)
     fig.text(0.01, 0.08 / height, LEGEND, fontsize=7, color="0.3", va="bottom")
     fig.tight_layout(rect=(0, LEGEND_IN / height, 1, 1))
     return fig

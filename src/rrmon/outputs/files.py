@@ -158,7 +158,8 @@ def _write(
     rows = []
     for p in report.get("people", []):
         mine = run.log.for_person(p["id"])
-        rate = "no rate" if p["rr_bpm"] is None else f"{p['rr_bpm']:.1f} BPM"
+        ci = "" if p.get("rr_ci_bpm") is None else f" ± {p['rr_ci_bpm']:.1f}"
+        rate = "no rate" if p["rr_bpm"] is None else f"{p['rr_bpm']:.1f}{ci} BPM ({p['status']})"
         rows.append((f"person {p['id']}: {rate}, {p['triage']}", mine.windows, None, mine.events))
     save_signals_png(
         files.path("signals.png"),
@@ -167,6 +168,8 @@ def _write(
         report["rr_bpm"],
         run.log.events,
         rows=rows,
+        rr_ci_bpm=report.get("rr_ci_bpm"),
+        status=report["status"],
     )
     if rec is not None and frame is not None and regions is not None:
         people, sharp = regions

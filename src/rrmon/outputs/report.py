@@ -2,9 +2,11 @@
 
 The report (``report.json``) is what other tools depend on; fields are only ever added:
 
-``status`` (ok | no_reliable_signal | no_person | too_short, plus low_frame_rate and, for
-live sources, source_lost), ``rr_bpm`` (number or null) and ``rr_ci_bpm`` (its 90 %
-half-width, ``rrmon.breathing.uncertainty``; every rate carries one), ``breathing``
+``status`` (ok | uncertain | no_reliable_signal | no_person | too_short, plus
+low_frame_rate and, for live sources, source_lost; ``uncertain``: a rate whose 90 %
+half-width exceeds ``rate.ok_tolerance_bpm``), ``rr_bpm`` (number or null; ``ok`` and
+``uncertain`` carry one) and ``rr_ci_bpm`` (its 90 % half-width,
+``rrmon.breathing.uncertainty``; every rate carries one), ``breathing``
 (present | absent | unknown), ``events`` (apnea and hypopnea), ``phases``,
 ``valid_window_fraction``, ``modality``, ``modality_reason``, ``platform``,
 ``duration_s``, ``fps``, ``roi`` (box, method — keypoints, "fixed" or "motion_map" —,
@@ -13,9 +15,11 @@ subject), ``windows`` (start_s, end_s, accepted, rr_bpm, rr_ci_bpm, sqi,
 spectral_flatness, peak_prominence, autocorr, harmonic_correction, …; seconds from the
 first frame of the input), ``timing``, ``version``; ``rr_60s_bpm`` (the time-weighted
 rate of the last minute, what a medic would count; null when less than half of it was
-measured) and ``rr_60s_ci_bpm``, ``rr_60s`` (its time, measured share, apnea seconds and
-gaps; ``rrmon.breathing.aggregate.minute_rate``), ``respiratory_distress`` (true | false
-| null when unknown; ``rrmon.triage.start``). Reports hold no image data.
+measured) and ``rr_60s_ci_bpm``, ``rr_60s_status`` (the minute's own ``ok`` or
+``uncertain``, what a casualty report goes by), ``rr_60s`` (its time, measured share,
+apnea seconds and gaps; ``rrmon.breathing.aggregate.minute_rate``),
+``respiratory_distress`` (true | false | null when unknown; ``rrmon.triage.start``).
+Reports hold no image data.
 """
 
 from __future__ import annotations
@@ -25,7 +29,13 @@ from pathlib import Path
 from typing import Any
 
 from rrmon import __version__
-from rrmon.breathing.aggregate import WindowLog, decide_status, phases, window_warnings
+from rrmon.breathing.aggregate import (
+    WindowLog,
+    decide_status,
+    phases,
+    rate_status,
+    window_warnings,
+)
 from rrmon.breathing.window import WINDOW_FIELDS
 from rrmon.engine import Engine
 from rrmon.jsonfmt import rounded
@@ -36,7 +46,7 @@ from rrmon.triage.start import respiratory_distress, triage_hint
 
 def failure_stage(status: str, subject: Subject | None) -> str | None:
     """Where the pipeline stopped: pose_detection, keypoint_alignment or sqi (paper §V-B)."""
-    if status == "ok" or status == "too_short":
+    if status in ("ok", "uncertain", "too_short"):
         return None
     failure = subject.record.failure if subject is not None else None
     roi = subject.roi if subject is not None else None
@@ -68,7 +78,7 @@ def build_report(
     own = primary if several else log
     rr = own.rr_bpm
     rec = subject.record if subject is not None else PoseRecord(model=engine.tracker.model)
-    status = _status(windows, rr, subject)
+    status = _status(windows, rr, subject, own.rr_ci_bpm, engine.profile.rate.ok_tolerance_bpm)
     fps = [w.fps for w in windows if w.fps > 0]
     clock = engine.clock
     duration = (clock.t_last - clock.t_first) if clock.t_last is not None else 0.0
@@ -79,7 +89,7 @@ def build_report(
         "rr_bpm": rounded(rr, 2),
         "rr_ci_bpm": rounded(own.rr_ci_bpm, 2),
         "breathing": own.breathing,
-        **minute_fields(own),
+        **minute_fields(own, engine.profile.rate.ok_tolerance_bpm),
         "events": [e.to_dict() for e in own.events],
         "phases": phases(windows, events=own.events),
         "valid_window_fraction": round(own.valid_fraction, 4),
@@ -120,7 +130,7 @@ def build_report(
         report["primary_person_id"] = subject.track_id if subject is not None else None
         report["triage"] = triage_hint(report["breathing"], report["rr_60s_bpm"])
         report["people"] = [
-            person_report(s, log.for_person(s.track_id))
+            person_report(s, log.for_person(s.track_id), engine.profile.rate.ok_tolerance_bpm)
             for s in sorted(engine.tracker.subjects(), key=lambda s: s.track_id or 0)
             if s.track_id is not None
         ]
@@ -129,7 +139,13 @@ def build_report(
     return report
 
 
-def _status(windows: list, rr: float | None, subject: Subject | None) -> str:
+def _status(
+    windows: list,
+    rr: float | None,
+    subject: Subject | None,
+    rr_ci: float | None = None,
+    tolerance_bpm: float | None = None,
+) -> str:
     rec = subject.record if subject is not None else None
     failure = rec.failure if rec is not None else None
     return decide_status(
@@ -137,6 +153,8 @@ def _status(windows: list, rr: float | None, subject: Subject | None) -> str:
         rr,
         subject_found=subject is not None and subject.roi is not None,
         failure_stage=failure.stage if failure else None,
+        rr_ci=rr_ci,
+        tolerance_bpm=tolerance_bpm,
     )
 
 
@@ -152,7 +170,9 @@ def _roi(subject: Subject | None, rec: PoseRecord) -> dict[str, Any]:
     }
 
 
-def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
+def person_report(
+    subject: Subject, log: WindowLog, tolerance_bpm: float | None = None
+) -> dict[str, Any]:
     """One person of ``people`` (``--people all``): the single-subject fields, per person.
 
     ``triage`` is START's respiratory criterion as a hint (``rrmon.triage.start``): an aid to a
@@ -163,12 +183,12 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
     rec = subject.record
     person = rec.person
     breathing = log.breathing
-    minute = minute_fields(log)
+    minute = minute_fields(log, 2.0 if tolerance_bpm is None else tolerance_bpm)
     return {
         "id": subject.track_id,
         "box": [round(float(v), 1) for v in person.box] if person is not None else None,
         "roi": _roi(subject, rec),
-        "status": _status(log.windows, rr, subject),
+        "status": _status(log.windows, rr, subject, log.rr_ci_bpm, tolerance_bpm),
         "rr_bpm": rounded(rr, 2),
         "rr_ci_bpm": rounded(log.rr_ci_bpm, 2),
         "breathing": breathing,
@@ -181,13 +201,16 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
     }
 
 
-def minute_fields(log: WindowLog) -> dict[str, Any]:
-    """``rr_60s_bpm``, ``rr_60s_ci_bpm``, ``rr_60s`` and ``respiratory_distress`` of the
-    run's last minute."""
+def minute_fields(log: WindowLog, tolerance_bpm: float = 2.0) -> dict[str, Any]:
+    """``rr_60s_bpm``, ``rr_60s_ci_bpm``, ``rr_60s_status`` (``ok`` within
+    ``tolerance_bpm``, ``uncertain``, or null without a rate: the casualty report's rule),
+    ``rr_60s`` and ``respiratory_distress`` of the run's last minute."""
     minute = log.minute_rate()
+    rr, ci = (minute.rr_bpm, minute.rr_ci_bpm) if minute else (None, None)
     return {
-        "rr_60s_bpm": rounded(minute.rr_bpm if minute else None, 2),
-        "rr_60s_ci_bpm": rounded(minute.rr_ci_bpm if minute else None, 2),
+        "rr_60s_bpm": rounded(rr, 2),
+        "rr_60s_ci_bpm": rounded(ci, 2),
+        "rr_60s_status": rate_status(rr, ci, tolerance_bpm),
         "rr_60s": minute.to_dict() if minute else None,
         "respiratory_distress": respiratory_distress(log.breathing, minute),
     }

@@ -36,6 +36,7 @@ from rrmon.breathing.aggregate import (
     WindowLog,
     decide_status,
     minute_rate,
+    rate_status,
     rolling_ci,
     rolling_rr,
     verdict_of,
@@ -236,7 +237,7 @@ class Monitor:
             "rolling_windows": n,
             "horizon_s": self.horizon_s,
             **minute_fields,
-            "status": self._status(w, rolling, seg.engine, start, end),
+            "status": self._status(w, rolling, seg.engine, start, end, rolling_ci_bpm),
         }
         self._emit(rec)
         for e in w.events:
@@ -277,6 +278,9 @@ class Monitor:
         return {
             "rr_60s_bpm": rounded(minute.rr_bpm, 2),
             "rr_60s_ci_bpm": rounded(minute.rr_ci_bpm, 2),
+            "rr_60s_status": rate_status(
+                minute.rr_bpm, minute.rr_ci_bpm, self.profile.rate.ok_tolerance_bpm
+            ),
             "rr_60s": minute.to_dict(),
             "breathing_verdict": breathing,
             "triage": triage_hint(breathing, minute.rr_bpm),
@@ -332,9 +336,16 @@ class Monitor:
         return self._emit(rec)
 
     def _status(
-        self, w: WindowResult, rolling: float | None, engine: Engine, start: float, end: float
+        self,
+        w: WindowResult,
+        rolling: float | None,
+        engine: Engine,
+        start: float,
+        end: float,
+        rolling_ci_bpm: float | None = None,
     ) -> str:
-        """This update's status: the report's rule on the latest window and rolling rate."""
+        """This update's status: the report's rule on the latest window and rolling rate
+        (``uncertain`` where the rolling rate's half-width exceeds the tolerance)."""
         subject = engine.subject
         if w.person_id is not None:
             subject = next(
@@ -347,6 +358,8 @@ class Monitor:
             subject_found=subject is not None and subject.roi is not None,
             failure_stage=failure.stage if failure is not None else None,
             source_lost=any(a < end and b > start for a, b in self._lost),
+            rr_ci=rolling_ci_bpm,
+            tolerance_bpm=self.profile.rate.ok_tolerance_bpm,
         )
 
     def event(self, ev: SourceEvent) -> Record:

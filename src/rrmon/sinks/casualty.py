@@ -40,6 +40,7 @@ from rrmon.triage.casualty import (
     assessed_at,
     finish_report,
     report_errors,
+    reported_rr,
     stamp_report,
 )
 from rrmon.triage.start import whole_breaths
@@ -139,7 +140,7 @@ class CasualtyReporter:
         pid = record.get("person_id", SINGLE_SUBJECT_ID)
         minute = record.get("rr_60s") or {}
         t_s = minute.get("t_s", record["t_s"])
-        rr, distress = record.get("rr_60s_bpm"), record.get("respiratory_distress")
+        rr, distress = reported_rr(record), record.get("respiratory_distress")
         where = self.locate(pid, t_s) if self.locate is not None else self.location
         t0 = self.source_t0() if self.source_t0 is not None else None
         made = time.time() if "time" not in record else iso_seconds(record["time"])

@@ -20,6 +20,11 @@ def _fmt(v: float | None, spec: str) -> str:
     return "—" if v is None else format(v, spec)
 
 
+def _rate(v: float | None, ci: float | None) -> str:
+    """A rate with its 90 % half-width: ``16.7 ± 2.3``; ``—`` without a rate."""
+    return _fmt(v, ".1f") if v is None or ci is None else f"{v:.1f} ± {ci:.1f}"
+
+
 def terminal_sink(console: Console, title: str) -> LiveDisplay | LogLines:
     """The live table on a terminal, a line per update elsewhere (issue 33, item 19)."""
     return LiveDisplay(console, title) if console.is_terminal else LogLines(console, title)
@@ -32,9 +37,9 @@ def update_line(record: Record) -> str:
     ...     "window_end_s": 20.0, "sqi": 0.57, "spectral_flatness": 0.21,
     ...     "peak_prominence": 5.25, "autocorr": 0.61, "accepted": False,
     ...     "reason": "slower_motion", "rr_bpm": None, "rolling_rr_bpm": 16.7,
-    ...     "status": "ok", "modality": "rgb"})
+    ...     "rolling_rr_ci_bpm": 2.6, "status": "uncertain", "modality": "rgb"})
     't=20.0 s  window 5–20 s  SQI 0.57 (SF 0.21 / P 5.2 / Rac 0.61)  slower_motion  RR —  \
-rolling 16.7 BPM  ok  rgb'
+rolling 16.7 ± 2.6 BPM  uncertain  rgb'
     """
     t = f"t={_fmt(record.get('t_s'), '.1f')} s"
     if record["kind"] == "switch":
@@ -51,7 +56,8 @@ rolling 16.7 BPM  ok  rgb'
     return (
         f"{t}  {who}window {r['window_start_s']:.0f}–{r['window_end_s']:.0f} s  "
         f"SQI {_fmt(r['sqi'], '.2f')} ({parts})  {verdict}  RR {_fmt(r['rr_bpm'], '.1f')}  "
-        f"rolling {_fmt(r['rolling_rr_bpm'], '.1f')} BPM  {r['status']}  {r['modality']}"
+        f"rolling {_rate(r['rolling_rr_bpm'], r.get('rolling_rr_ci_bpm'))} BPM  {r['status']}  "
+        f"{r['modality']}"
     )
 
 
@@ -76,7 +82,12 @@ class LogLines:
 class LiveDisplay:
     """A live-refreshing rich table of the latest updates and the rolling rate."""
 
-    STATUS_STYLE = {"ok": "green", "source_lost": "bold red", "low_frame_rate": "red"}
+    STATUS_STYLE = {
+        "ok": "green",
+        "uncertain": "yellow",
+        "source_lost": "bold red",
+        "low_frame_rate": "red",
+    }
 
     def __init__(self, console: Console, title: str, rows: int = 8) -> None:
         self.console = console
@@ -90,7 +101,7 @@ class LiveDisplay:
         self._rows.append(record)
         if record["kind"] == "window":
             style = self.STATUS_STYLE.get(record["status"], "yellow")
-            rr = _fmt(record["rolling_rr_bpm"], ".1f")
+            rr = _rate(record["rolling_rr_bpm"], record.get("rolling_rr_ci_bpm"))
             self._head = Text.assemble(
                 ("RR ", "bold"),
                 (f"{rr} BPM", "bold green" if record["status"] == "ok" else "bold yellow"),
@@ -125,7 +136,7 @@ class LiveDisplay:
                 parts,
                 "✓" if r["accepted"] else (r["reason"] or "✗"),
                 _fmt(r["rr_bpm"], ".1f"),
-                _fmt(r["rolling_rr_bpm"], ".1f"),
+                _rate(r["rolling_rr_bpm"], r.get("rolling_rr_ci_bpm")),
                 Text(r["status"], style=self.STATUS_STYLE.get(r["status"], "yellow")),
             )
         return table

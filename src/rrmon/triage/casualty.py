@@ -11,6 +11,8 @@ value with how long ago it was assessed:
   the single subject; ``team`` and ``system`` (strings, ``--team`` / ``--system``);
 * ``rr`` ``{value, time_ago}``: ``rr_60s_bpm`` as a whole number
   (``rrmon.breathing.aggregate.minute_rate``, ``rrmon.triage.start.whole_breaths``);
+  none where that minute's rate is ``uncertain`` (``rr_60s_status``: its 90 % interval
+  wider than the tolerance, ``rate.ok_tolerance_bpm``; ``reported_rr``);
 * ``respiratory_distress``: 1 or 0 (``rrmon.triage.start.respiratory_distress``), a bare
   integer as the issue says;
 * ``location`` ``{latitude, longitude, time_ago}``.
@@ -345,6 +347,22 @@ def finish_report(draft: dict[str, Any], now: float | None = None) -> dict[str, 
     return validate_report(stamp_report(draft, now))
 
 
+def reported_rr(entry: Mapping[str, Any]) -> float | None:
+    """The rate a casualty report may carry for ``entry`` (a report, a person of it, or a
+    monitor's window update): its ``rr_60s_bpm``, or None where that rate is
+    ``uncertain`` (``rr_60s_status``; issue 31: an uncertain rate is shown to a person
+    with its interval, never sent as a casualty's rate).
+
+    Examples
+    --------
+    >>> reported_rr({"rr_60s_status": "ok", "rr_60s_bpm": 14.2})
+    14.2
+    >>> reported_rr({"rr_60s_status": "uncertain", "rr_60s_bpm": 14.2}) is None
+    True
+    """
+    return None if entry.get("rr_60s_status") == "uncertain" else entry.get("rr_60s_bpm")
+
+
 def reports_from(
     report: dict[str, Any],
     *,
@@ -376,7 +394,7 @@ def reports_from(
         t_s = minute.get("t_s", 0.0)
         r = layout.draft(
             ids(cid) if ids is not None else cid,
-            rr_bpm=entry.get("rr_60s_bpm"),
+            rr_bpm=reported_rr(entry),
             t_s=t_s,
             observed_from_s=minute.get("observed_from_s"),
             distress=entry.get("respiratory_distress"),

@@ -93,6 +93,7 @@ class CasualtyBoard:
             {
                 "id": cid,
                 "rr_60s_bpm": None,
+                "rr_60s_ci_bpm": None,
                 "measured_fraction": None,
                 "trend": None,
                 "breathing": "unknown",
@@ -160,6 +161,7 @@ class CasualtyBoard:
         minute = record.get("rr_60s") or {}
         card.update(
             rr_60s_bpm=rr,
+            rr_60s_ci_bpm=record.get("rr_60s_ci_bpm"),
             measured_fraction=minute.get("measured_fraction"),
             trend=trend(history, t, rr),
             respiratory_distress=record.get("respiratory_distress"),

@@ -24,7 +24,9 @@ function makeCard(id) {
   card.dataset.id = id;
   card.innerHTML =
     "<h2></h2><img class='thumb' alt='blurred view of the casualty' hidden>" +
-    "<div><span class='rr' data-field='rr'></span> <span class='unit'>breaths/min, last minute</span></div>" +
+    "<div><span class='rr' data-field='rr'></span> <span class='ci' data-field='ci'></span>" +
+    " <span class='unit'>breaths/min, last minute</span></div>" +
+    "<div class='status' data-field='status'></div>" +
     "<div class='trend' data-field='trend'></div>" +
     "<dl><dt>breathing</dt><dd data-field='breathing'></dd>" +
     "<dt>distress</dt><dd data-field='distress'></dd>" +
@@ -41,6 +43,13 @@ function render(c) {
   const card = document.getElementById("casualty-" + c.id) || makeCard(c.id);
   const rr = c.rr_60s_bpm === null ? "–" : String(Math.round(c.rr_60s_bpm));
   field(card, "rr").textContent = rr;
+  // every rate with its 90 % interval; an uncertain one (wider than the tolerance) said so
+  const ci = c.rr_60s_ci_bpm;
+  field(card, "ci").textContent = c.rr_60s_bpm === null || ci === null || ci === undefined
+    ? "" : "± " + ci.toFixed(1);
+  card.dataset.status = text(c.status, "");
+  field(card, "status").textContent = c.status === "uncertain"
+    ? "uncertain: the interval is wider than the tolerance" : "";
   field(card, "trend").textContent = text(ARROWS[c.trend], "");
   field(card, "breathing").textContent = c.breathing;
   const distress = c.respiratory_distress;
