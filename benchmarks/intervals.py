@@ -1,6 +1,7 @@
 """Calibrated intervals on every rate: the error model fitted on tune, checked on held-out.
 
     python benchmarks/intervals.py [--fit] [--replicates N] [--no-motion] [--out FILE.md]
+                                   [--figure FILE.png] [--analysis KEY]
 
 Issue 31, items 1, 2 and 7. The videos are those of ``benchmarks/heldout.py`` (its grid
 of modality × distance × kind per split, domain-randomised, rendered by the working
@@ -24,7 +25,12 @@ Scored per split and per modality: coverage of the 90 % interval, the median hal
 the reliability table (predicted half-width bins against the observed error's 90 %
 quantile), and the same for the session's rate (against the normal phase's median true
 rate, ``expected_rr_bpm``) and the last minute's (against the true breaths of the last 60 s,
-a hold counting as no breaths). Numbers are measured, never edited by hand.
+a hold counting as no breaths); what the status rule (``ok`` only within the tolerance,
+else ``uncertain``) makes of the sessions, before and after; and the reliability diagram
+(``--figure``, ``docs/img/reliability.png``: per modality, predicted half-width against
+the observed error). ``--analysis KEY`` scores an earlier analysis's cached reports
+without analysing, for a change of the interval code or of the status rule alone.
+Numbers are measured, never edited by hand.
 """
 
 from __future__ import annotations
@@ -121,10 +127,12 @@ def motion_cells() -> list[dict]:
     return out
 
 
-def collect(todo: list[dict]) -> list[dict]:
-    """Render (or reuse) and analyse every cell; each row: cell, truth sidecar, report."""
+def collect(todo: list[dict], key: str | None = None) -> list[dict]:
+    """Render (or reuse) and analyse every cell; each row: cell, truth sidecar, report.
+    With ``key``, the reports cached under it, none analysed (a missing one is an error)."""
     where = CACHE / "heldout-videos" / simulator_hash()
-    key = analysis_hash()
+    fixed = key is not None
+    key = key or analysis_hash()
     print(f"reports cached under {RESULTS / key}", flush=True)
     prepared = []
     for c in todo:
@@ -139,6 +147,8 @@ def collect(todo: list[dict]) -> list[dict]:
     def one(item: tuple[dict, Path, dict]) -> dict:
         cell, path, doc = item
         plat = cell.get("platform") or PLATFORM[cell["modality"]]
+        if fixed and not (RESULTS / key / f"{path.stem}-{file_digest(path)}.json").exists():
+            raise SystemExit(f"{path.name}: no report cached under {key}")
         report, cached, secs = analyse(key, path, cell["modality"], plat)
         side = RESULTS / key / f"{path.stem}-{file_digest(path)}.intervals"
         made_by = side.read_text() if side.exists() else None
@@ -450,26 +460,76 @@ def session_table(sessions: list[dict]) -> list[str]:
 
 
 def uncertain_table(sessions: list[dict], tolerances: tuple[float, ...] = (2.0, 3.0)) -> list[str]:
-    """Item 3, measured: of the ``ok`` sessions, those more than 2 BPM off and those
-    within, and how many of each an ``uncertain`` status (``rr_ci_bpm`` > tolerance)
-    would take; the right ones demoted split by kind (protocol, or a steady rate)."""
-    lines = ["| split | `ok` with truth | > 2 BPM off | tolerance | wrong removed "
-             "| right demoted | of them protocol / steady |",
+    """Item 3, measured: the sessions with a rate whose subject breathes, ``ok`` before
+    (every rate, the rule before item 3) and after (``ok`` only where the session's
+    ``rr_ci_bpm`` is within the tolerance: 2 BPM by default, 3 in the DTC profile; the
+    rest ``uncertain``), wrong (more than 2 BPM off) and right; the right ones made
+    ``uncertain`` split by kind (protocol, or a steady rate)."""
+    lines = ["| split | tolerance | rated | wrong `ok` before → after | right `ok` before → after "
+             "| `uncertain` | right made `uncertain`: protocol / steady |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for split in (*SPLITS, "moving"):
-        ok = [s for s in sessions if s["split"] == split and s["status"] == "ok"
-              and s["err"] is not None]  # fmt: skip
-        wrong = [s for s in ok if s["err"] > 2.0]
-        right = [s for s in ok if s["err"] <= 2.0]
+        rated = [s for s in sessions if s["split"] == split and s["rr"] is not None
+                 and s["err"] is not None]  # fmt: skip
+        wrong = [s for s in rated if s["err"] > 2.0]
+        right = [s for s in rated if s["err"] <= 2.0]
         for tol in tolerances:
-            demoted = [s for s in right if s["ci"] > tol]
+            ok = lambda s, t=tol: s["ci"] is not None and s["ci"] <= t  # noqa: E731
+            demoted = [s for s in right if not ok(s)]
             protocol = sum(s["kind"] == "protocol" for s in demoted)
             lines.append(
-                f"| {split} | {len(ok)} | {len(wrong)} | {tol:g} BPM | "
-                f"{sum(s['ci'] > tol for s in wrong)} of {len(wrong)} | "
-                f"{len(demoted)} of {len(right)} | {protocol} / {len(demoted) - protocol} |"
+                f"| {split} | {tol:g} BPM | {len(rated)} | {len(wrong)} → "
+                f"{sum(map(ok, wrong))} | {len(right)} → {sum(map(ok, right))} | "
+                f"{len(rated) - sum(map(ok, rated))} | {protocol} / {len(demoted) - protocol} |"
             )
     return lines
+
+
+def reliability_figure(wins: list[dict], path: Path) -> Path:
+    """The reliability diagram (item 7): per modality, each bin of predicted half-width
+    (``BINS``) at its mean predicted half-width against the observed error's 90 %
+    quantile, held-out split (filled) and tune (hollow); on the diagonal the interval is
+    calibrated, above it too narrow. A bin's marker is sized by its windows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mods = ("rgb", "nir", "thermal", "lowlight")
+    fig, axes = plt.subplots(1, len(mods), figsize=(12, 3.4), dpi=110, sharex=True, sharey=True)
+    for ax, mod in zip(axes, mods, strict=True):
+        for split, fill in (("heldout", True), ("tune", False)):
+            sel = [w for w in wins if w["split"] == split and w["modality"] == mod
+                   and w["err"] is not None]  # fmt: skip
+            pts = []
+            for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
+                b = [w for w in sel if lo <= w["ci"] < hi]
+                if b:
+                    q90 = max(float(np.quantile([w["err"] for w in b], 0.9)), 0.02)
+                    pts.append((float(np.mean([w["ci"] for w in b])), q90, len(b)))
+            if not pts:
+                continue
+            x, y, n = (np.array(v) for v in zip(*pts, strict=True))
+            cov = _cov(covered(sel))
+            ax.plot(x, y, color="tab:blue" if fill else "0.5", lw=0.8)
+            ax.scatter(x, y, s=12 + 4 * n, color="tab:blue" if fill else "none",
+                       edgecolors="tab:blue" if fill else "0.5",
+                       label=f"{split}: {len(sel)} windows, covered {cov}")  # fmt: skip
+        ax.plot([0.1, 16], [0.1, 16], color="k", lw=0.6, ls="--")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(0.2, 16)
+        ax.set_ylim(0.02, 30)
+        ax.set_title(mod, fontsize=9)
+        ax.set_xlabel("predicted rr_ci_bpm (BPM)", fontsize=8)
+        ax.legend(fontsize=6, loc="upper left")
+    axes[0].set_ylabel("observed |error| q90 (BPM)", fontsize=8)
+    fig.suptitle("Reliability of the 90 % window intervals (benchmarks/intervals.py)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return path
 
 
 def consistency(rows: list[dict], sessions: list[dict]) -> str:
@@ -560,11 +620,12 @@ def summarize(rows: list[dict], model: U.ErrorModel, meta: dict, path: list) -> 
         "",
         *session_table(sessions),
         "",
-        "## An `uncertain` status (item 3), measured",
+        "## `ok` within tolerance, else `uncertain` (item 3)",
         "",
-        "Of the sessions reported `ok` whose subject breathes: how many are more than 2 BPM "
-        "off, and how many of those and of the right ones a status `uncertain` for "
-        "`rr_ci_bpm` above the tolerance would take.",
+        "Of the sessions with a rate whose subject breathes: how many the rule before item 3 "
+        "(every rate `ok`) and the rule now (`ok` only where `rr_ci_bpm` is within the "
+        "tolerance, `rate.ok_tolerance_bpm`: 2 BPM by default, 3 in the DTC profile) call `ok`, "
+        "of those more than 2 BPM off (wrong) and within (right).",
         "",
         *uncertain_table(sessions),
         "",
@@ -595,11 +656,17 @@ def main() -> None:
     ap.add_argument("--replicates", type=int, default=4, help="grids per split (fresh seeds)")
     ap.add_argument("--no-motion", action="store_true", help="leave out the moving robots")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "intervals.md")
+    ap.add_argument("--figure", type=Path, default=REPO / "docs" / "img" / "reliability.png",
+                    help="the reliability diagram (PNG)")  # fmt: skip
+    ap.add_argument("--analysis", metavar="KEY",
+                    help="score the reports cached under KEY (an earlier analysis hash) "
+                    "without analysing: for a change of the interval code or of the "
+                    "status rule alone, both re-evaluated from the reports")  # fmt: skip
     args = ap.parse_args()
     t0 = time.perf_counter()
     todo = [c for sp in SPLITS for c in cells(sp, args.replicates)]
     todo += [] if args.no_motion else motion_cells()
-    rows = collect(todo)
+    rows = collect(todo, args.analysis)
     if args.fit:
         tune = [w for r in rows if r["cell"]["split"] == "tune" for w in window_rows(r)]
         tune = [w for w in tune if w["err"] is not None]
@@ -612,6 +679,7 @@ def main() -> None:
     model = U.ErrorModel.from_dict(stored)
     flags = f"{' --fit' * args.fit} --replicates {args.replicates}"
     flags += " --no-motion" * args.no_motion
+    flags += f" --analysis {args.analysis}" if args.analysis else ""
     meta = {
         "command": f"python benchmarks/intervals.py{flags}",
         "commit": commit_id(),
@@ -622,6 +690,9 @@ def main() -> None:
         "wall_s": time.perf_counter() - t0,
     }
     text = summarize(rows, model, meta, stored.get("selection") or [])
+    sessions = [session_rows(r, model) for r in rows]
+    figure = reliability_figure([w for s in sessions for w in s["win"]], args.figure)
+    print(f"wrote {figure}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)
