@@ -18,7 +18,7 @@ from rrmon.session.analysis import build_engine
 from rrmon.session.live import Monitor, run_monitor
 from rrmon.sinks.jsonl import JsonlSink
 from rrmon.sources import SourceEvent
-from rrmon.sources.multi import MultiSource, paced
+from rrmon.sources.multi import MultiSource, Pacer
 
 
 def _window(end: float, rr: float | None, sqi: float, accepted: bool = True) -> WindowResult:
@@ -44,8 +44,25 @@ def test_paced_releases_frames_at_their_own_time() -> None:
         now[0] += s
 
     items = [(Modality.RGB, ArrayFrame(t, np.zeros((2, 2), np.uint8))) for t in (5.0, 5.5, 6.0)]
-    out = list(paced(items, clock=lambda: now[0], sleep=sleep))
-    assert len(out) == 3 and slept == pytest.approx([0.5, 0.5])
+    pacer = Pacer(items, clock=lambda: now[0], sleep=sleep)
+    out = list(pacer)
+    assert len(out) == 3 and slept == pytest.approx([0.5, 0.5]) and pacer.warnings == []
+
+
+def test_a_replay_the_analysis_falls_behind_drops_frames_rather_than_lagging() -> None:
+    """Issue 34: frames more than MAX_LAG_S past their time are dropped and counted, as a
+    live camera's would be; the analysis never lags further behind."""
+    now = [0.0]
+    times = [k / 10 for k in range(40)]  # 4 s at 10 fps
+    items = [(Modality.RGB, ArrayFrame(t, np.zeros((2, 2), np.uint8))) for t in times]
+    pacer = Pacer(items, clock=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s))
+    lags = []
+    for _m, frame in pacer:
+        lags.append(now[0] - frame.t)
+        now[0] += 0.25  # each frame takes 2.5 frame intervals to analyse
+    assert max(lags) <= 1.0 + 0.25 and 0 < len(lags) < len(times)
+    assert pacer.dropped[Modality.RGB] == len(times) - len(lags)
+    assert "dropped to keep up" in pacer.warnings[0]
 
 
 def test_jsonl_sink_flushes_each_record(tmp_path: Path) -> None:

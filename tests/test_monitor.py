@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from rrmon.commands import monitor
 from rrmon.session import analysis
 from rrmon.sources import multi
-from rrmon.sources.multi import paced
+from rrmon.sources.multi import Pacer
 
 
 def _app() -> typer.Typer:
@@ -71,8 +71,10 @@ def test_monitor_replays_a_file_in_real_time(
         slept.append(s)
         fake_clock[0] += s
 
-    monkeypatch.setattr(  # the command imports ``paced`` from rrmon.sources.multi when it runs
-        multi, "paced", lambda stream: paced(stream, clock=lambda: fake_clock[0], sleep=sleep)
+    monkeypatch.setattr(  # the command imports ``Pacer`` from rrmon.sources.multi when it runs
+        multi,
+        "Pacer",
+        lambda stream, name: Pacer(stream, name, clock=lambda: fake_clock[0], sleep=sleep),
     )
     video = write_mp4(tmp_path / "v.mp4", breathing_frames(19.0))
     _run(str(video), "--roi", ROI, "--realtime", "--jsonl", str(tmp_path / "u.jsonl"), "-q")

@@ -60,6 +60,38 @@ def test_live_sources_are_read_in_threads() -> None:
     assert sorted(f.t for _m, f in merged) == [0.0, 0.05, 0.1]
 
 
+def test_a_live_source_the_analysis_cannot_follow_loses_frames_not_time() -> None:
+    """Issue 34: a realtime source's frame that waited more than MAX_LAG_S is dropped
+    and counted; events are never dropped."""
+    from rrmon.sources.multi import MAX_LAG_S
+
+    class Camera(Live):
+        realtime = True
+
+        def __iter__(self):
+            for k in range(200):
+                if k == 100:
+                    self.on_event(SourceEvent("source_lost", "cam", k / 30, "test"))
+                yield ArrayFrame(k / 30, np.zeros((4, 4), np.uint8))
+
+    merged = MultiSource({Modality.RGB: Camera("cam", [])}, queue_frames=8)
+    now = [0.0]
+    merged._clock = lambda: now[0]
+    frames, events = 0, 0
+    for _m, item in merged:
+        if isinstance(item, SourceEvent):
+            events += 1
+            continue
+        frames += 1
+        now[0] += 2 * MAX_LAG_S  # the analysis of each frame outlasts the lag allowed
+        time.sleep(0.01)  # the camera's reader fills the queue meanwhile
+    assert events == 1 and frames + merged.dropped[Modality.RGB] == 200
+    assert merged.dropped[Modality.RGB] > 100 and "dropped to keep up" in merged.warnings[0]
+    slow = MultiSource({Modality.RGB: Live("fake", [k / 30 for k in range(50)])})
+    slow._clock = lambda: now.__setitem__(0, now[0] + 2 * MAX_LAG_S) or now[0]
+    assert len(list(slow)) == 50 and slow.warnings == []  # not realtime: waited for
+
+
 def _reconnecting_camera() -> CameraSource:
     """A stream that gives one frame, then is lost for good: it backs off and retries for ever."""
     caps = iter([FakeCapture(1)] + [FakeCapture(0, opens=False)] * 1000)

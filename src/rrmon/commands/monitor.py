@@ -162,7 +162,7 @@ def _run(session: Session, sinks: LiveSinks) -> tuple[Monitor, dict, str, list[s
     """Open the inputs, the robot's motion and the sinks, and run the session until its
     source ends or Ctrl-C: (monitor, sources, how it ended, warnings, telemetry sampler)."""
     from rrmon.session.live import run_monitor
-    from rrmon.sources.multi import MultiSource, paced
+    from rrmon.sources.multi import MultiSource, Pacer
 
     o = session.options
     try:
@@ -177,10 +177,11 @@ def _run(session: Session, sinks: LiveSinks) -> tuple[Monitor, dict, str, list[s
             stack.callback(merged.close)
             sinks.open(stack, f"rrmon monitor — {merged.name}")
             monitor = sinks.monitor = session.monitor(cameras, sinks.sinks)
-            stream = paced(merged) if sinks.live.realtime and not merged.live else merged
+            pacer = Pacer(merged, merged.name) if sinks.live.realtime and not merged.live else None
             tel = stack.enter_context(session.telemetry())
-            ended = run_monitor(stream, monitor)  # Ctrl-C from here on ends the session
+            ended = run_monitor(pacer or merged, monitor)  # Ctrl-C from here on ends it
             warnings = [w for s in sources.values() for w in s.warnings] + sinks.warnings
+            warnings += (pacer or merged).warnings  # frames dropped to keep up
             warnings += platform.warnings if platform is not None else []
     except KeyboardInterrupt:  # before the session started (opening a slow stream …)
         raise session.interrupted() from None

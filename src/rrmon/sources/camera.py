@@ -122,6 +122,7 @@ class CameraSource:
     """A V4L2 camera or network stream; iterate to get ``Frame`` objects as they arrive."""
 
     live = True
+    realtime = True  # frames come as they are captured: dropped when late (sources.multi)
     expected_frames = None
 
     def __init__(

@@ -51,6 +51,7 @@ class TopicSource:
     """
 
     live = True
+    realtime = True  # frames come as they are captured: dropped when late (sources.multi)
     expected_frames = None
     transport: Transport
 
