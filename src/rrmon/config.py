@@ -398,6 +398,35 @@ class PoseConfig(_Strict):
         return self
 
 
+class PulseConfig(_Strict):
+    """Heart rate from the skin the cameras see (issue 32; ``rrmon.pulse``).
+
+    On by default wherever the modality allows (thermal gives ``not_measurable``). Each
+    tracked subject's face (or the fixed ROI) is measured every frame; a ``window_s``
+    window every ``hop_s`` is judged by the pulse stage's gates
+    (``rrmon.pulse.window.PulseSettings`` holds the thresholds). ``vibration_hz``: the
+    platform's own known vibration frequencies (a gait, a motor), whose harmonics and
+    aliases a pulse peak must not sit on; the camera's measured motion frequency of the
+    breathing window is added to them where it is measured.
+    """
+
+    enabled: bool = Field(default=True, description="measure heart rate; false = breathing only")
+    window_s: float = Field(
+        default=10.0, ge=5.0, le=60.0, description="heart-rate window (the DTC scores 10 s)"
+    )
+    hop_s: float = Field(default=1.0, ge=0.2, le=30.0, description="one window every hop_s")
+    vibration_hz: tuple[float, ...] = Field(
+        default=(), description="the platform's own vibration frequencies (Hz)"
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> PulseConfig:
+        for f in self.vibration_hz:
+            if not 0.0 < f <= 1000.0:
+                raise ValueError(f"vibration_hz must be 0–1000 Hz, got {f}")
+        return self
+
+
 class Profile(_Strict):
     """Everything that parameterises one run: platform, cameras, thresholds, method."""
 
@@ -413,6 +442,7 @@ class Profile(_Strict):
     breathing: BreathingConfig = BreathingConfig()
     pose: PoseConfig = PoseConfig()
     ego: EgoMotionConfig = EgoMotionConfig()
+    pulse: PulseConfig = PulseConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> Profile:

@@ -12,7 +12,16 @@ One ``Engine`` serves offline analysis, live monitoring and study evaluation:
 3. every ``step_s``: ``rrmon.breathing.window.analyse_window`` judges the last ``window_s`` seconds
    (with ``history_s`` before them), given the rates of the last accepted windows and
    the camera's motion at the chest over them, and the robot's own motion over the
-   window where it publishes it (``platform_motion``: IMU, odometry; ``rrmon.motion.platform``).
+   window where it publishes it (``platform_motion``: IMU, odometry; ``rrmon.motion.platform``);
+4. heart rate (issue 32; ``profile.pulse``, on by default): every frame, each tracked
+   subject's face, from its pose keypoints, or the fixed ROI, is measured as skin on a
+   crop of the frame (``rrmon.pulse.stream.measure_skin_crop``); every ``pulse.hop_s``
+   ``rrmon.pulse.window.analyse_pulse`` judges the last ``pulse.window_s`` seconds,
+   given the subject's last accepted breathing rate (breathing harmonics), the camera's
+   motion verdict of the breathing windows over it and the robot's own motion there,
+   and the vibration frequencies (the profile's, and the camera motion's measured
+   frequency). The windows wait in ``take_pulse`` for the caller. Heart rate reads
+   the breathing results and never writes them.
 
 Memory is bounded: the buffer holds one window and its history, the engine the
 ``WindowHistory`` the next window needs (the last accepted rates, the breathing
@@ -51,6 +60,8 @@ from rrmon.motion.registration import Chest, EgoSample, Follow, Registration, wi
 from rrmon.pose import PoseEstimator
 from rrmon.pose.subject import Subject
 from rrmon.pose.tracker import Tracker
+from rrmon.pulse.stream import SkinBuffer, measure_skin_crop
+from rrmon.pulse.window import PulseSettings, PulseWindow, analyse_pulse
 from rrmon.signal.blocks import MEASURES, channel_for
 from rrmon.timing import StageTimer
 
@@ -132,6 +143,50 @@ class Series:
             del self.t[:i], self.x[:i], self.ego[:i]
 
 
+_Seen = tuple[float, float, bool | None, float | None]  # start, end, camera blocked, motion Hz
+CAMERA_GATES = ("camera_explained", "camera_lost", "camera_zoom", "camera_turn", "platform_motion")
+
+
+@dataclass
+class Breath:
+    """What a subject's heart-rate windows read of its breathing windows: the last
+    accepted rate (its harmonics are no pulse), and the recent windows' camera-motion
+    verdicts and measured motion frequencies.
+
+    The pulse's ``camera_motion`` gate is a camera that moved more than the breathing
+    window's compensation can vouch for (one of ``CAMERA_GATES`` failed), or the robot
+    moving (``rrmon.motion.platform``): a standing robot's vibration, which moves a
+    1080p chest by more than the breathing window's ``moving_fraction``, is for the
+    skin's own alignment and the ``face_motion`` gate to judge (``rrmon.pulse.skin``).
+    """
+
+    rr_bpm: float | None = None
+    recent: deque[_Seen] = field(default_factory=lambda: deque(maxlen=8))
+
+    def update(self, w: WindowResult) -> None:
+        if w.accepted and w.rr_bpm is not None:
+            self.rr_bpm = w.rr_bpm
+        blocked = None
+        if w.camera_moving is not None or w.platform_motion_px is not None:
+            blocked = any(not g.passed and g.gate in CAMERA_GATES for g in w.gates)
+        self.recent.append((w.start_s, w.end_s, blocked, w.motion_hz))
+
+    def _over(self, start: float, end: float) -> list[_Seen]:
+        return [r for r in self.recent if r[0] < end and r[1] > start]
+
+    def moving(self, start: float, end: float) -> bool | None:
+        """Whether a breathing window over ``[start, end]`` found the camera moving
+        beyond its compensation (None: none measured it)."""
+        seen = [r[2] for r in self._over(start, end) if r[2] is not None]
+        return any(seen) if seen else None
+
+    @property
+    def vibration_hz(self) -> tuple[float, ...]:
+        """The camera motion's measured frequency of the last breathing window."""
+        hz = self.recent[-1][3] if self.recent else None
+        return (hz,) if hz is not None and hz > 0 else ()
+
+
 class Engine:
     """Streaming respiratory-rate analysis of one camera; see the module docstring."""
 
@@ -181,6 +236,13 @@ class Engine:
             else None
         )
         self.registration = Registration(e)  # the blocks follow the camera and the torso
+        pc = profile.pulse
+        self.pulse = PulseSettings(window_s=pc.window_s, hop_s=pc.hop_s) if pc.enabled else None
+        self._fixed = fixed_roi is not None
+        self._skin: dict[int, SkinBuffer] = {}  # by id() of each tracked subject
+        self._breath: dict[int, Breath] = {}  # what each subject's pulse reads of breathing
+        self._next_pulse = 0
+        self._pulse_out: list[tuple[int | None, PulseWindow]] = []
 
     @property
     def subject(self) -> Subject | None:
@@ -228,7 +290,109 @@ class Engine:
                     self._dt.append(t)
                     if self.on_sample is not None:
                         self.on_sample(t, row)
-        return self._due_windows(t)
+        if self.pulse is not None and self.modality != Modality.THERMAL:
+            with self.timer.stage("pulse"):
+                self._measure_skin(frame, t)
+        out = self._due_windows(t)
+        self._due_pulse(t)
+        return out
+
+    # ------------------------------------------------------------------ heart rate
+    def _measure_skin(self, frame: Frame, t: float) -> None:
+        """One sample of each tracked subject's skin (module docstring, step 4): the
+        fixed ROI as skin, or the face of the subject's pose keypoints (given once per
+        detection; between detections the held mask follows the skin)."""
+        gray = self.modality == Modality.NIR
+
+        def crop(box: Box) -> np.ndarray:
+            return frame.crop(box, gray=gray)
+
+        for subject in self.tracker.subjects():
+            buf = self._skin.setdefault(id(subject), SkinBuffer(channels=1 if gray else 3))
+            if subject.roi is None:  # lost, or not yet found: no skin this frame
+                buf.add(t, None)
+                continue
+            if self._fixed:
+                sample, buf.state = measure_skin_crop(
+                    crop, frame.shape, roi=subject.roi, state=buf.state
+                )
+            else:
+                person = subject.record.person
+                fresh = person is not None and person is not buf.person
+                buf.person = person
+                keypoints = person.keypoints if fresh else None  # type: ignore[union-attr]
+                if person is None:
+                    sample = None
+                else:
+                    sample, buf.state = measure_skin_crop(
+                        crop, frame.shape, keypoints=keypoints, state=buf.state
+                    )
+            buf.add(t, sample)
+
+    def take_pulse(self) -> list[tuple[int | None, PulseWindow]]:
+        """The heart-rate windows completed since the last call, each with its person's
+        identity (None: the single subject), in time order."""
+        out, self._pulse_out = self._pulse_out, []
+        return out
+
+    def _pulse_bounds(self, k: int) -> tuple[float, float]:
+        assert self.t0 is not None and self.pulse is not None
+        end = self.t0 + self.pulse.window_s + k * self.pulse.hop_s
+        return end - self.pulse.window_s, end
+
+    def _due_pulse(self, t: float) -> None:
+        """Judge every heart-rate window that ends by ``t`` (at most
+        ``MAX_HOLE_WINDOWS`` of those a jump of time leaves due)."""
+        s = self.pulse
+        if s is None or self.t0 is None:
+            return
+        due = math.floor((t + 1e-9 - self.t0 - s.window_s) / s.hop_s) + 1
+        if due - self._next_pulse > MAX_HOLE_WINDOWS:
+            self._next_pulse = due - MAX_HOLE_WINDOWS
+        done = False
+        while self._next_pulse < due:
+            start, end = self._pulse_bounds(self._next_pulse)
+            with self.timer.stage("pulse"):
+                for subject in self.tracker.subjects():
+                    w = self._analyse_pulse(subject, start, end)
+                    if w is not None:
+                        self._pulse_out.append((subject.track_id, w))
+            self._next_pulse += 1
+            done = True
+        if done:
+            keep_from = self._pulse_bounds(self._next_pulse)[0]
+            for buf in self._skin.values():
+                buf.trim(keep_from)
+
+    def _analyse_pulse(self, subject: Subject, start: float, end: float) -> PulseWindow | None:
+        """One subject's heart-rate window; None for a person who appeared after it began."""
+        assert self.pulse is not None
+        if subject is not self.tracker.subject and (
+            subject.roi_since is None or subject.roi_since > start
+        ):
+            return None
+        buf = self._skin.get(id(subject))
+        breath = self._breath.get(id(subject), Breath())
+        moving = breath.moving(start, end)
+        platform = self._platform_check(subject, start, end)
+        if platform is not None:
+            moving = bool(moving) or platform.moving
+        channels = buf.channels if buf is not None else 3
+        track = buf.track() if buf is not None else SkinBuffer(channels).track()
+        vibration = (*self.profile.pulse.vibration_hz, *breath.vibration_hz)
+        w = analyse_pulse(
+            track,
+            start,
+            end,
+            modality=self.modality,
+            rr_bpm=breath.rr_bpm,
+            vibration_hz=vibration,
+            camera_moving=moving,
+            settings=self.pulse,
+        )
+        if buf is not None:
+            buf.analysed += 1
+        return w
 
     def _egomotion(self, frame: Frame, t: float) -> tuple[bool, float, float] | None:
         """Measure the camera's motion up to ``frame`` outside everyone's boxes: whether it
@@ -296,7 +460,9 @@ class Engine:
         if self.clock.t_last is None or self.t0 is None:
             return []
         t_end = self.clock.t_last - (self.clock.t_first or 0.0)
-        return self._due_windows(t_end + 0.5 * self._frame_dt())
+        out = self._due_windows(t_end + 0.5 * self._frame_dt())
+        self._due_pulse(t_end + 0.5 * self._frame_dt())
+        return out
 
     def _frame_dt(self) -> float:
         if len(self._dt) >= 2:
@@ -391,6 +557,8 @@ class Engine:
             unmeasured_width_px=unmeasured,
         )
         series.analysed += 1
+        if self.pulse is not None:
+            self._breath.setdefault(id(subject), Breath()).update(w)
         return replace(w, person_id=subject.track_id, subject_motion_px=subject_px)
 
     def _platform_check(self, subject: Subject, start: float, end: float) -> PlatformCheck | None:
@@ -443,8 +611,12 @@ def run(
             break
         for w in engine.push(frame):
             emit(w)
+        for person_id, pw in engine.take_pulse():
+            log.add_pulse(person_id, pw)
         if on_frame:
             on_frame(frame.t)
     for w in engine.finish():
         emit(w)
+    for person_id, pw in engine.take_pulse():
+        log.add_pulse(person_id, pw)
     return log

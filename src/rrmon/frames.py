@@ -54,6 +54,12 @@ class Frame(Protocol):
         """Mean gray level of the whole image on a 0–255 scale (paper §III-A, B)."""
         ...
 
+    def crop(self, box: Box, gray: bool = False) -> np.ndarray:
+        """The pixels of ``box`` (clipped to the frame) as h×w×3 uint8 RGB, or with
+        ``gray`` as h×w uint8 luma: what the pulse stage reads of a face, without
+        converting the whole frame (``rrmon.pulse.skin.measure_skin_crop``)."""
+        ...
+
 
 def _to_uint8(image: np.ndarray) -> np.ndarray:
     """Scale any numeric image to uint8 for display and pose; non-finite values become 0."""
@@ -116,6 +122,16 @@ class ArrayFrame:
     def brightness(self) -> float:
         img = _to_uint8(self.image)
         return float(img.mean())
+
+    def crop(self, box: Box, gray: bool = False) -> np.ndarray:
+        x0, y0, x1, y1 = clip_box(box, self.shape)
+        img = _to_uint8(self.image[y0:y1, x0:x1])
+        if img.ndim == 2:
+            return img if gray else np.repeat(img[..., None], 3, axis=2)
+        if not gray:
+            return img
+        luma = img.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+        return np.clip(np.rint(luma), 0, 255).astype(np.uint8)
 
 
 def _plane_means(
@@ -288,6 +304,44 @@ class YuvFrame:
     def brightness(self) -> float:
         gain, offset = self._luma_scale()
         return float(np.clip((self.y.mean() - offset) * gain, 0.0, 255.0))
+
+    def crop(self, box: Box, gray: bool = False) -> np.ndarray:
+        """The pixels of ``box`` converted alone, as ``rgb()`` converts them: the crop is
+        widened to even bounds so that each pixel takes the chroma sample it was coded
+        with, converted, and cut back (a face of a 1080p frame costs its own pixels)."""
+        import cv2
+
+        x0, y0, x1, y1 = clip_box(box, self.shape)
+        if gray:
+            y = np.ascontiguousarray(self.y[y0:y1, x0:x1])
+            return y if self.full_range else cv2.LUT(y, _limited_to_full()[0])
+        ex0, ey0 = x0 - x0 % 2, y0 - y0 % 2
+        # contiguous copies first: OpenCV copies a strided view more slowly than numpy
+        y = np.ascontiguousarray(self.y[ey0:y1, ex0:x1])
+        u = np.ascontiguousarray(self.u[ey0 // 2 : (y1 + 1) // 2, ex0 // 2 : (x1 + 1) // 2])
+        v = np.ascontiguousarray(self.v[ey0 // 2 : (y1 + 1) // 2, ex0 // 2 : (x1 + 1) // 2])
+        if not self.full_range:
+            luma, chroma = _limited_to_full()
+            y, u, v = cv2.LUT(y, luma), cv2.LUT(u, chroma), cv2.LUT(v, chroma)
+        h, w = y.shape
+        size = (2 * u.shape[1], 2 * u.shape[0])  # exactly twice: each sample to its 2×2
+        u = cv2.resize(u, size, interpolation=cv2.INTER_NEAREST)[:h, :w]
+        v = cv2.resize(v, size, interpolation=cv2.INTER_NEAREST)[:h, :w]
+        rgb = cv2.cvtColor(cv2.merge([y, np.ascontiguousarray(v), np.ascontiguousarray(u)]),
+                           cv2.COLOR_YCrCb2RGB)  # fmt: skip
+        return rgb[y0 - ey0 :, x0 - ex0 :]
+
+
+def clip_box(box: Box, shape: tuple[int, int]) -> Box:
+    """``box`` (x0, y0, x1, y1) clipped to a frame of ``shape`` (height, width).
+
+    >>> clip_box((-5, 10, 700, 40), (480, 640))
+    (0, 10, 640, 40)
+    """
+    h, w = shape
+    x0, y0, x1, y1 = (int(v) for v in box)
+    x0, y0 = min(max(0, x0), w), min(max(0, y0), h)
+    return x0, y0, max(x0, min(w, x1)), max(y0, min(h, y1))
 
 
 def rotated(frame: Frame, turns: int) -> Frame:

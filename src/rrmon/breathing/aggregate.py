@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from rrmon.breathing.presence import ABSENT, UNKNOWN, Event
 from rrmon.breathing.uncertainty import covered, minute_ci, session_ci
 from rrmon.breathing.window import WindowResult
 from rrmon.signal.reasons import Reason
+
+if TYPE_CHECKING:
+    from rrmon.pulse.window import PulseWindow
 
 STATUSES = ("ok", "no_reliable_signal", "no_person", "too_short", "low_frame_rate", "source_lost")
 
@@ -435,6 +439,8 @@ class WindowLog:
         self.windows: list[WindowResult] = []
         self.keep_traces = keep_traces
         self._events: dict[tuple[int | None, int], Event] = {}
+        # heart-rate windows (``rrmon.pulse``), by person (None: the single subject)
+        self.pulse: dict[int | None, list[PulseWindow]] = {}
 
     @property
     def events(self) -> list[Event]:
@@ -450,7 +456,18 @@ class WindowLog:
         sub = WindowLog(self.keep_traces)
         sub.windows = [w for w in self.windows if w.person_id == person_id]
         sub._events = {k: e for k, e in self._events.items() if k[0] == person_id}
+        if person_id in self.pulse:
+            sub.pulse = {person_id: self.pulse[person_id]}
         return sub
+
+    def add_pulse(self, person_id: int | None, w: PulseWindow) -> None:
+        """Log one heart-rate window of a person (None: the single subject)."""
+        self.pulse.setdefault(person_id, []).append(w)
+
+    def pulse_windows(self, person_id: int | None = None) -> list[PulseWindow]:
+        """The heart-rate windows of one person (None: the single subject's), in time
+        order."""
+        return self.pulse.get(person_id, [])
 
     @property
     def breathing(self) -> str:

@@ -33,6 +33,8 @@ def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
     n = len(report["windows"])
     acc = sum(w["accepted"] for w in report["windows"])
     console.print(f"RR: {_rate(rr)}   status: [bold]{report['status']}[/]")
+    if "hr_status" in report:
+        console.print(heart_rate_line(report), highlight=False)
     console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
     console.print(f"modality: {report['modality']} — {report['modality_reason']}")
     if report.get("failure_stage"):
@@ -83,6 +85,31 @@ def _rate(rr: float | None) -> str:
     return f"[bold green]{rr:.1f} BPM[/]" if rr is not None else "[bold yellow]no rate[/]"
 
 
+def heart_rate_line(entry: dict[str, Any]) -> str:
+    """The heart rate beside RR: the session's rate, the last 10 s and the flags, or
+    what it is and why where unmeasured.
+
+    >>> heart_rate_line({"hr_bpm": 71.5, "hr_10s_bpm": 72.0, "hr_status": "ok",
+    ...                  "hr_reason": None, "hr_flags": [], "hr_windows": [{}, {}]})
+    'HR: [bold green]71.5 BPM[/]   last 10 s: 72 BPM   rated windows: 0/2'
+    >>> heart_rate_line({"hr_bpm": None, "hr_10s_bpm": None, "hr_status": "not_measurable",
+    ...                  "hr_reason": "thermal", "hr_flags": [], "hr_windows": []})
+    'HR: [bold yellow]not_measurable[/] (thermal)'
+    """
+    hr = entry.get("hr_bpm")
+    if hr is None:
+        return f"HR: [bold yellow]{entry.get('hr_status')}[/] ({entry.get('hr_reason')})"
+    recent = entry.get("hr_10s_bpm")
+    windows = entry.get("hr_windows", [])
+    rated = sum(w.get("status") == "ok" for w in windows)
+    flags = ", ".join(entry.get("hr_flags") or [])
+    return (
+        f"HR: [bold green]{hr:.1f} BPM[/]   last 10 s: "
+        f"{'–' if recent is None else round(recent)} BPM   rated windows: {rated}/{len(windows)}"
+        + (f"   [bold red]{flags}[/]" if flags else "")
+    )
+
+
 def _events(events: list[dict[str, Any]], indent: str) -> None:
     for e in events:
         end = f"{e['end_s']:.1f} s" if e["end_s"] is not None else "still going"
@@ -117,6 +144,8 @@ def print_breathing(report: dict[str, Any]) -> None:
             f"breathing: {p['breathing']}   triage: {p['triage']}   {_minute(p)}",
             highlight=False,
         )
+        if "hr_status" in p:
+            console.print(f"    {heart_rate_line(p)}", highlight=False)
         _events(p["events"], "    ")
 
 

@@ -15,7 +15,14 @@ first frame of the input), ``timing``, ``version``; ``rr_60s_bpm`` (the time-wei
 rate of the last minute, what a medic would count; null when less than half of it was
 measured) and ``rr_60s_ci_bpm``, ``rr_60s`` (its time, measured share, apnea seconds and
 gaps; ``rrmon.breathing.aggregate.minute_rate``), ``respiratory_distress`` (true | false
-| null when unknown; ``rrmon.triage.start``). Reports hold no image data.
+| null when unknown; ``rrmon.triage.start``). Heart rate (issue 32; absent when
+``pulse.enabled`` is false): ``hr_bpm`` (the SQI-weighted median of the rated windows,
+null when unmeasured), ``hr_10s_bpm`` (the last 10 s: what the DTC scores), ``hr_status``
+(ok | unknown | not_measurable), ``hr_reason`` (why ``hr_bpm`` is null: a
+``rrmon.pulse.reasons.PulseReason`` code), ``hr_flags`` (tachycardia,
+triage_tachycardia, bradycardia), ``hr_end_s`` (the time ``hr_10s_bpm`` refers to) and
+``hr_windows`` (start_s, end_s, status, hr_bpm, sqi, snr_db, method, reason). Reports
+hold no image data.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from rrmon.engine import Engine
 from rrmon.jsonfmt import rounded
 from rrmon.outputs.atomic import write_csv
 from rrmon.pose.subject import PoseRecord, Subject
+from rrmon.pulse.aggregate import session_hr
 from rrmon.triage.start import respiratory_distress, triage_hint
 
 
@@ -80,6 +88,7 @@ def build_report(
         "rr_ci_bpm": rounded(own.rr_ci_bpm, 2),
         "breathing": own.breathing,
         **minute_fields(own),
+        **hr_fields(engine, own, subject.track_id if subject is not None else None),
         "events": [e.to_dict() for e in own.events],
         "phases": phases(windows, events=own.events),
         "valid_window_fraction": round(own.valid_fraction, 4),
@@ -120,7 +129,7 @@ def build_report(
         report["primary_person_id"] = subject.track_id if subject is not None else None
         report["triage"] = triage_hint(report["breathing"], report["rr_60s_bpm"])
         report["people"] = [
-            person_report(s, log.for_person(s.track_id))
+            person_report(s, log.for_person(s.track_id), hr=engine.pulse is not None)
             for s in sorted(engine.tracker.subjects(), key=lambda s: s.track_id or 0)
             if s.track_id is not None
         ]
@@ -152,7 +161,7 @@ def _roi(subject: Subject | None, rec: PoseRecord) -> dict[str, Any]:
     }
 
 
-def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
+def person_report(subject: Subject, log: WindowLog, hr: bool = False) -> dict[str, Any]:
     """One person of ``people`` (``--people all``): the single-subject fields, per person.
 
     ``triage`` is START's respiratory criterion as a hint (``rrmon.triage.start``): an aid to a
@@ -174,11 +183,41 @@ def person_report(subject: Subject, log: WindowLog) -> dict[str, Any]:
         "breathing": breathing,
         "triage": triage_hint(breathing, minute["rr_60s_bpm"]),
         **minute,
+        **(heart_rate_fields(log.pulse_windows(subject.track_id)) if hr else {}),
         "events": [e.to_dict() for e in log.events],
         "phases": phases(log.windows, events=log.events),
         "valid_window_fraction": round(log.valid_fraction, 4),
         "windows": [w.to_dict() for w in log.windows],
     }
+
+
+HR_WINDOW_FIELDS = ("start_s", "end_s", "status", "hr_bpm", "sqi", "snr_db", "method", "reason")
+
+
+def heart_rate_fields(windows: list, now_s: float | None = None) -> dict[str, Any]:
+    """``hr_bpm``, ``hr_10s_bpm``, ``hr_status``, ``hr_reason``, ``hr_flags``,
+    ``hr_end_s`` and ``hr_windows`` of one subject's heart-rate windows
+    (``rrmon.pulse.aggregate.session_hr``; the module docstring)."""
+    hr = session_hr(windows, now_s)
+    return {
+        "hr_bpm": rounded(hr.hr_bpm, 1),
+        "hr_10s_bpm": rounded(hr.hr_10s_bpm, 1),
+        "hr_status": hr.status,
+        "hr_reason": None if hr.reason is None else str(hr.reason),
+        "hr_flags": list(hr.flags),
+        "hr_end_s": rounded(hr.end_s, 3),
+        "hr_windows": [
+            {k: v for k, v in w.to_dict().items() if k in HR_WINDOW_FIELDS} for w in windows
+        ],
+    }
+
+
+def hr_fields(engine: Engine, log: WindowLog, person_id: int | None) -> dict[str, Any]:
+    """The report's heart-rate fields of the subject ``person_id``; none where heart
+    rate is off (``pulse.enabled: false``)."""
+    if engine.pulse is None:
+        return {}
+    return heart_rate_fields(log.pulse_windows(person_id))
 
 
 def minute_fields(log: WindowLog) -> dict[str, Any]:

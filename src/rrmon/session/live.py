@@ -49,6 +49,7 @@ from rrmon.jsonfmt import rounded
 from rrmon.modality import ModalitySwitcher, Switch
 from rrmon.outputs.report import build_report
 from rrmon.pose import Person
+from rrmon.pulse.aggregate import session_hr
 from rrmon.session.analysis import modality_reason
 from rrmon.sinks import ImageSink, Record, RegionSink, Sink
 from rrmon.sources import SourceEvent
@@ -141,9 +142,37 @@ class Monitor:
         self._follow_light(modality, frame, t)
         if modality != self.segment.modality:
             return []
-        records = [self._update(w) for w in self.segment.engine.push(frame)]
+        windows = self.segment.engine.push(frame)
+        self._take_pulse(self.segment)
+        records = [self._update(w) for w in windows]
         self._overlay(frame)
         return records
+
+    @staticmethod
+    def _take_pulse(seg: Segment) -> None:
+        """Log the heart-rate windows ``seg``'s engine completed (``Engine.take_pulse``)."""
+        for person_id, pw in seg.engine.take_pulse():
+            seg.log.add_pulse(person_id, pw)
+
+    def _hr_fields(self, seg: Segment, w: WindowResult) -> Record:
+        """The latest heart rate of ``w``'s person at ``w``'s end: ``hr_bpm`` over the
+        rolling horizon, ``hr_10s_bpm`` over the last 10 s (what the DTC scores), its
+        status, reason and flags (``rrmon.pulse.aggregate.session_hr``); nothing where
+        heart rate is off."""
+        if seg.engine.pulse is None:
+            return {}
+        end = w.end_s + 1e-9
+        recent = [
+            p for p in seg.log.pulse_windows(w.person_id) if end - self.horizon_s < p.end_s <= end
+        ]
+        hr = session_hr(recent, now_s=w.end_s)
+        return {
+            "hr_bpm": rounded(hr.hr_bpm, 1),
+            "hr_10s_bpm": rounded(hr.hr_10s_bpm, 1),
+            "hr_status": hr.status,
+            "hr_reason": None if hr.reason is None else str(hr.reason),
+            "hr_flags": list(hr.flags),
+        }
 
     def _clock(self, frame: Frame) -> float:
         """The frame's session time: seconds since the session's first frame."""
@@ -201,7 +230,9 @@ class Monitor:
 
     def _switch(self, switch: Switch) -> None:
         old = self.segment
-        for w in old.engine.finish():
+        windows = old.engine.finish()
+        self._take_pulse(old)
+        for w in windows:
             self._update(w, old)
         self.segments.append(
             Segment(switch.target, switch.reason, self._engine_for(switch.target), switch.t)
@@ -236,6 +267,7 @@ class Monitor:
             "rolling_windows": n,
             "horizon_s": self.horizon_s,
             **minute_fields,
+            **self._hr_fields(seg, w),
             "status": self._status(w, rolling, seg.engine, start, end),
         }
         self._emit(rec)
@@ -375,7 +407,9 @@ class Monitor:
 
     def finish(self) -> list[Record]:
         """Flush the last window of the running engine."""
-        return [self._update(w) for w in self.segment.engine.finish()]
+        windows = self.segment.engine.finish()
+        self._take_pulse(self.segment)
+        return [self._update(w) for w in windows]
 
     def report(
         self, input_name: str, ended_by: EndedBy, warnings: Iterable[str] = ()
