@@ -140,3 +140,23 @@ def test_the_monitor_explains_the_reasons_its_rows_showed(tmp_path: Path) -> Non
     assert codes, out
     foot = out[out.index("reasons (`rrmon explain REASON`") :].splitlines()[1:]
     assert [line.split(":")[0].strip() for line in foot] == list(dict.fromkeys(codes))
+
+
+def test_the_monitor_updates_carry_the_latest_heart_rate(tmp_path: Path) -> None:
+    from test_pulse_engine import skin_frames
+
+    # the skin patch fills the ROI (0.2–0.8 of 128 × 96), pulsing at 72 BPM, 30 fps
+    frames = (
+        (f.t, f.image.astype("uint8"))
+        for f in skin_frames(72.0, seconds=22.0, shape=(96, 128), patch=(26, 19, 102, 77))
+    )
+    video = write_mp4(tmp_path / "skin.mp4", frames, fps=30)
+    _run(str(video), "--roi", ROI, "--jsonl", str(tmp_path / "u.jsonl"),
+         "--out", str(tmp_path / "out"))  # fmt: skip
+    updates = [u for u in _records(tmp_path / "u.jsonl") if u["kind"] == "window"]
+    assert updates
+    last = updates[-1]
+    assert {"hr_bpm", "hr_10s_bpm", "hr_status", "hr_reason", "hr_flags"} <= set(last)
+    assert last["hr_status"] == "ok" and abs(last["hr_10s_bpm"] - 72.0) <= 2.0
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["hr_status"] == "ok" and report["hr_windows"]

@@ -13,6 +13,13 @@ for an approach; ``--sidestep`` and ``--background-behind`` for a sidestep, whos
 background slides against the subject by parallax); the per-frame truth goes to the
 sidecar's ``robot_motion``.
 
+``--heart-rate BPM`` renders a pulse in everyone's skin (issue 32;
+``rrmon.simulate.pulse``): the primary subject's at BPM, the others' drawn from the seed
+(``--heart-rate drawn``: everyone's drawn, 45–150 BPM); without it there is no pulse and
+every video is the one rendered before, to the byte. ``--crf`` sets the x264 quality
+(default 18): a face's pulse of a few tenths of a per cent survives CRF 10 at 2–3 m, not
+the default (docs/heart-rate.md).
+
 Size and rate (issue 33, item 20): without ``--camera``, the video is the demo's, the
 modality's camera of the paper's table scaled to at most ``QUICK_WIDTH`` pixels wide and
 ``QUICK_FPS`` frames a second (SPOT's 1920×1080 at 30 fps becomes 960×540 at 15 fps:
@@ -222,10 +229,23 @@ def simulate_command(
     background_behind: float = typer.Option(
         3.0, help="sidestep: the background's distance behind the subject (m; parallax)"
     ),
+    heart_rate: str | None = typer.Option(
+        None,
+        help="a pulse in the skin: the primary subject's rate in BPM (the others' drawn), "
+        "or 'drawn' for everyone's; default: no pulse",
+        show_default=False,
+    ),
+    crf: int | None = typer.Option(
+        None,
+        help="x264 constant rate factor, 0–51 (default 18; a pulse survives 10 at 2–3 m)",
+        show_default=False,
+    ),
 ) -> None:
     """Render breathing people as seen by a robot camera; truth goes to OUT.json."""
     from rrmon.simulate import crowd_scenario
     from rrmon.simulate.robot import RobotMotion
+
+    from rrmon.simulate.randomize import Variation
 
     n, lists = _people(people, person_breathing, person_rates, person_distances, person_poses)
     size, rate = _resolution(resolution), fps
@@ -258,6 +278,8 @@ def simulate_command(
             sidestep_m=sidestep,
             background_m=background_behind,
         ),
+        heart_rate=_heart_rate(heart_rate),
+        variation=None if crf is None else Variation(crf=crf),
     )
     inputs = [person, breathing.removeprefix("file:") if breathing.startswith("file:") else None]
     if modalities is not None:
@@ -265,6 +287,24 @@ def simulate_command(
                           out, inputs)  # fmt: skip
     else:
         _write_video(scenario, out, inputs, n)
+
+
+def _heart_rate(text: str | None) -> float | str | None:
+    """``--heart-rate``: None (no pulse), ``drawn`` or a number of BPM.
+
+    >>> _heart_rate("72"), _heart_rate("Drawn"), _heart_rate(None)
+    (72.0, 'drawn', None)
+    """
+    from rrmon.simulate.pulse import DRAWN
+
+    if text is None:
+        return None
+    if text.strip().lower() == DRAWN:
+        return DRAWN
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"--heart-rate needs a rate in BPM or 'drawn', got {text!r}") from None
 
 
 def _write_modalities(
@@ -310,6 +350,9 @@ def _write_video(scenario: Scenario, out: Path, inputs: list[str | None], n: int
         raise _interrupted([out, sidecar], before) from None
     rates = ", ".join(f"{p['truth']['expected_rr_bpm']:.1f}" for p in doc["people"])
     who = f"{len(doc['people'])} people, expected RR {rates}" if n > 1 else f"expected RR {rates}"
+    if "pulse" in doc:
+        beats = ", ".join(f"{p['pulse']['mean_hr_bpm']:.1f}" for p in doc["people"])
+        who += f" BPM, HR {beats}"
     typer.echo(
         f"{out}: {doc['frames']} frames {doc['camera']['width']}x{doc['camera']['height']}"
         f"@{doc['camera']['fps']:g} ({doc['camera']['name']}), {who} BPM, "
