@@ -243,9 +243,8 @@ def simulate_command(
 ) -> None:
     """Render breathing people as seen by a robot camera; truth goes to OUT.json."""
     from rrmon.simulate import crowd_scenario
-    from rrmon.simulate.robot import RobotMotion
-
     from rrmon.simulate.randomize import Variation
+    from rrmon.simulate.robot import RobotMotion
 
     n, lists = _people(people, person_breathing, person_rates, person_distances, person_poses)
     size, rate = _resolution(resolution), fps
