@@ -118,6 +118,27 @@ def test_the_board_shows_three_casualties_and_follows_their_changes(served, brow
         "/\\d+ s ago/.test(document.querySelector('#casualty-3 [data-field=ago]').textContent)",
         timeout=WAIT_MS,
     )
+    # the heart rate beside the rate, with its age; the reason once it is not measured
+    hr = {"hr_status": "ok", "hr_10s_bpm": 71.6, "hr_reason": None, "hr_end_s": 74.0}
+    board.emit(_window(1, 80.0, 22.4, False, "present") | hr)
+    page.wait_for_function(
+        "document.querySelector('#casualty-1 [data-field=hr]').textContent === '72'",
+        timeout=WAIT_MS,
+    )
+    assert page.inner_text("#casualty-3 [data-field=hr]") == "–"
+    page.wait_for_function(
+        "/^\\d+ s ago$/.test(document.querySelector('#casualty-1 [data-field=hr_ago]')"
+        ".textContent)",
+        timeout=WAIT_MS,
+    )
+    board.emit(_window(1, 85.0, 22.4, False, "present") | hr | {"hr_10s_bpm": None,
+               "hr_status": "unknown", "hr_reason": "face_motion"})  # fmt: skip
+    page.wait_for_function(
+        "document.querySelector('#casualty-1 [data-field=hr_ago]').textContent"
+        ".includes('face_motion')",
+        timeout=WAIT_MS,
+    )
+    assert _rr(page, 1) == "22" and page.inner_text("#casualty-1 [data-field=hr]") == "72"
     assert outside == []  # nothing fetched from anywhere but rrmon
 
 

@@ -240,3 +240,24 @@ def test_the_board_shows_the_missions_casualty_ids(tmp_path: Path) -> None:
     board = CasualtyBoard(ids=ids)
     board.emit(_window(1, 30.0, 14.0, "present", False))
     assert [c["id"] for c in board.snapshot()[1]["casualties"]] == [2]
+
+
+def test_the_card_shows_the_last_measured_heart_rate_with_its_time() -> None:
+    board = CasualtyBoard()
+    hr = {"hr_status": "unknown", "hr_10s_bpm": None, "hr_reason": "sqi", "hr_end_s": None}
+    board.emit(_window(1, 30.0, 15.0, "present") | hr)
+    (card,) = board.snapshot()[1]["casualties"]
+    assert card["hr_10s_bpm"] is None and card["hr_reason"] == "sqi"
+    assert card["hr_assessed_unix"] is None  # never measured: never shown
+    before = time.time()
+    measured = {"hr_status": "ok", "hr_10s_bpm": 71.6, "hr_reason": None, "hr_end_s": 32.0}
+    board.emit(_window(1, 35.0, 15.0, "present") | measured)
+    (card,) = board.snapshot()[1]["casualties"]
+    assert card["hr_10s_bpm"] == 71.6 and card["hr_reason"] is None
+    assert card["hr_assessed_unix"] == pytest.approx(before - 3.0, abs=1.0)  # 3 s old
+    board.emit(_window(1, 40.0, 15.0, "present") | hr | {"hr_reason": "face_motion"})
+    (card,) = board.snapshot()[1]["casualties"]
+    assert card["hr_10s_bpm"] == 71.6 and card["hr_reason"] == "face_motion"
+    board.emit(_window(2, 40.0, 15.0, "present"))  # heart rate off: nothing of it
+    card2 = board.snapshot()[1]["casualties"][1]
+    assert card2["hr_10s_bpm"] is None and card2["hr_reason"] is None

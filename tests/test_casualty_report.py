@@ -517,3 +517,54 @@ def test_the_monitor_places_the_casualty_from_the_bag(tmp_path: Path, located_ba
     for r in reports:
         north, east = _north_east(r)
         assert north == pytest.approx(4.0, rel=0.3) and abs(east) < 1.0
+
+
+# ----------------------------------------------------------------- heart rate (issue 32)
+
+
+def test_the_heart_rate_is_reported_only_where_it_was_measured() -> None:
+    minute = {"t_s": 70.0, "observed_from_s": 10.0}
+    measured = {"rr_60s_bpm": 16.2, "rr_60s": minute, "respiratory_distress": False,
+                "hr_10s_bpm": 71.5, "hr_end_s": 66.0}  # fmt: skip
+    unmeasured = measured | {"hr_10s_bpm": None, "hr_bpm": None, "hr_reason": "sqi"}
+    [systems] = reports_from(measured, now=1000.0)
+    assert systems["hr"] == {"value": 72, "time_ago": 4.0}  # 4 s before the minute's end
+    assert "hr" not in reports_from(unmeasured, now=1000.0)[0]
+    assert "hr" not in reports_from({k: v for k, v in measured.items() if "hr" not in k})[0]
+    scorer = ReportLayout("scorer")
+    [r] = reports_from(measured, layout=scorer)
+    assert r["vitals"] == {"respiration_rate": 16, "heart_rate": 72}
+    [r] = reports_from(unmeasured, layout=scorer)
+    assert r["vitals"] == {"respiration_rate": 16}
+    assert validate_report(r) is r
+
+
+def test_a_heart_rate_alone_makes_a_report_in_either_layout() -> None:
+    only = {"rr_60s_bpm": None, "rr_60s": None, "respiratory_distress": None,
+            "hr_10s_bpm": 58.0, "hr_end_s": 20.0}  # fmt: skip
+    [systems] = reports_from(only, now=10.0)
+    assert systems == {"casualty_id": 0, "hr": {"value": 58, "time_ago": 0.0}}
+    [scorer] = reports_from(only, layout=ReportLayout("scorer"))
+    assert scorer["vitals"] == {"heart_rate": 58}
+    assert report_errors(scorer | {"vitals": {}})  # an empty vitals block is refused
+    assert report_errors(systems | {"hr": {"value": 58}})  # hr carries its age
+
+
+def test_the_monitor_reports_the_heart_rate_when_it_changes() -> None:
+    from rrmon.sinks.casualty import CasualtyReporter
+
+    got: list[dict] = []
+
+    class Keep:
+        def send(self, report: dict) -> None:
+            got.append(finish_report(report))
+
+        def close(self) -> None: ...
+
+    rep = CasualtyReporter([Keep()])
+    base = {"kind": "window", "person_id": 1, "rr_60s_bpm": 15.0, "respiratory_distress": False}
+    for t, hr in ((30.0, None), (35.0, 72.2), (40.0, 71.9), (45.0, 80.0)):
+        rec = base | {"t_s": t, "rr_60s": {"t_s": t}, "hr_10s_bpm": hr, "hr_end_s": t - 1}
+        rep.emit(rec | {"time": "2026-12-18T18:00:00.000+00:00"})
+    assert ["hr" in r for r in got] == [False, True, True]  # 72.2 and 71.9 are both 72
+    assert [r["hr"]["value"] for r in got[1:]] == [72, 80]

@@ -157,7 +157,8 @@ class Monitor:
     def _hr_fields(self, seg: Segment, w: WindowResult) -> Record:
         """The latest heart rate of ``w``'s person at ``w``'s end: ``hr_bpm`` over the
         rolling horizon, ``hr_10s_bpm`` over the last 10 s (what the DTC scores), its
-        status, reason and flags (``rrmon.pulse.aggregate.session_hr``); nothing where
+        status, reason and flags, and ``hr_end_s`` its last window's end (session
+        seconds) (``rrmon.pulse.aggregate.session_hr``); nothing where
         heart rate is off."""
         if seg.engine.pulse is None:
             return {}
@@ -172,6 +173,7 @@ class Monitor:
             "hr_status": hr.status,
             "hr_reason": None if hr.reason is None else str(hr.reason),
             "hr_flags": list(hr.flags),
+            "hr_end_s": rounded(None if hr.end_s is None else hr.end_s + self._offset(seg), 3),
         }
 
     def _clock(self, frame: Frame) -> float:

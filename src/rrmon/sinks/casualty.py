@@ -39,6 +39,7 @@ from rrmon.triage.casualty import (
     ReportLayout,
     assessed_at,
     finish_report,
+    hr_assessed,
     report_errors,
     stamp_report,
 )
@@ -140,18 +141,20 @@ class CasualtyReporter:
         minute = record.get("rr_60s") or {}
         t_s = minute.get("t_s", record["t_s"])
         rr, distress = record.get("rr_60s_bpm"), record.get("respiratory_distress")
+        hr, hr_t = record.get("hr_10s_bpm"), record.get("hr_end_s")
         where = self.locate(pid, t_s) if self.locate is not None else self.location
         t0 = self.source_t0() if self.source_t0 is not None else None
         made = time.time() if "time" not in record else iso_seconds(record["time"])
         values = (
             None if rr is None else whole_breaths(rr),
             distress,
+            None if hr is None else whole_breaths(hr),
             None if where is None else where.to_dict(),
         )
         last = self._last.get(pid)
-        if last is not None and last[:2] == values[:2] and not moved(last[2], values[2]):
+        if last is not None and last[:3] == values[:3] and not moved(last[3], values[3]):
             return
-        if rr is None and distress is None:
+        if rr is None and distress is None and hr is None:
             return  # nothing assessed: no report (and nothing to compare the next with)
         cid = self.ids(pid) if self.ids is not None else pid
         draft = self.layout.draft(
@@ -162,6 +165,8 @@ class CasualtyReporter:
             distress=distress,
             location=where,
             assessed_at=assessed_at(t0, t_s, made),
+            hr_bpm=hr,
+            hr_assessed_at=hr_assessed(t0, hr_t, float(record["t_s"]), made),
         )
         if draft is None:
             return

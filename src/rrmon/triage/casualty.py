@@ -11,6 +11,9 @@ value with how long ago it was assessed:
   the single subject; ``team`` and ``system`` (strings, ``--team`` / ``--system``);
 * ``rr`` ``{value, time_ago}``: ``rr_60s_bpm`` as a whole number
   (``rrmon.breathing.aggregate.minute_rate``, ``rrmon.triage.start.whole_breaths``);
+* ``hr`` ``{value, time_ago}``: ``hr_10s_bpm`` as a whole number, the heart rate of the
+  last 10 s (what the DTC scores; issue 32, ``rrmon.pulse.aggregate``), only where it
+  was measured; its ``time_ago`` from the end of its last window;
 * ``respiratory_distress``: 1 or 0 (``rrmon.triage.start.respiratory_distress``), a bare
   integer as the issue says;
 * ``location`` ``{latitude, longitude, time_ago}``.
@@ -27,11 +30,12 @@ absolute ``assessed_at`` and turns each into ``time_ago`` at the last moment
 ``dtcvc-testbed``: ``schemas/schema.json``, ``scoring.py``): ``casualty_id``,
 ``drone_id`` (``--system``, an integer), ``observation_start`` / ``observation_end`` /
 ``assessment_time`` (seconds on the session's clock), ``vitals.respiration_rate``
-(integer), ``injuries.respiratory_distress`` (boolean) and ``location`` (``lat``,
-``lon``, ``alt``).
+(integer), ``vitals.heart_rate`` (integer, ``hr_10s_bpm``, only where measured),
+``injuries.respiratory_distress`` (boolean) and ``location`` (``lat``, ``lon``,
+``alt``).
 
-A field rrmon could not assess is left out, never guessed; a casualty with neither a
-rate nor a distress verdict gets no report. Every report is checked against its layout's
+A field rrmon could not assess is left out, never guessed; a casualty with no rate,
+no heart rate and no distress verdict gets no report. Every report is checked against its layout's
 schema in ``schemas/`` (``validate_report``) before it is written or sent.
 """
 
@@ -130,9 +134,13 @@ class ReportLayout:
         distress: bool | None,
         location: Location | None,
         assessed_at: float,
+        hr_bpm: float | None = None,
+        hr_assessed_at: float | None = None,
     ) -> dict[str, Any] | None:
         """One casualty's draft in this layout (``finish_report`` makes it a report);
-        None when nothing was assessed. ``assessed_at`` is ``t_s`` on the wall clock."""
+        None when nothing was assessed. ``assessed_at`` is ``t_s`` on the wall clock;
+        ``hr_bpm`` the last 10 s's heart rate (None: not measured), assessed at
+        ``hr_assessed_at`` (default: ``assessed_at``)."""
         if self.name == "scorer":
             drone = int(self.system) if self.system is not None else None
             return casualty_report(
@@ -143,6 +151,7 @@ class ReportLayout:
                 distress=distress,
                 location=location,
                 drone_id=drone,
+                hr_bpm=hr_bpm,
             )
         return systems_report(
             casualty_id,
@@ -152,6 +161,8 @@ class ReportLayout:
             assessed_at=assessed_at,
             team=self.team,
             system=self.system,
+            hr_bpm=hr_bpm,
+            hr_assessed_at=hr_assessed_at,
         )
 
 
@@ -209,6 +220,22 @@ def assessed_at(source_t0: float | None, t_s: float, made_at: float) -> float:
     return made_at
 
 
+def hr_assessed(
+    source_t0: float | None, hr_t_s: float | None, t_s: float, made_at: float
+) -> float | None:
+    """The wall-clock time of the heart rate measured up to session time ``hr_t_s``
+    (``assessed_at``), where ``made_at`` is the wall clock of the later of ``t_s`` and
+    ``hr_t_s``: a video file's heart rate is as much older than the assessment as its
+    last window ends before it. None without ``hr_t_s``.
+
+    >>> hr_assessed(0.0, 90.0, 95.0, 1.8e9), hr_assessed(1.7e9, 90.0, 95.0, 1.8e9)
+    (1799999995.0, 1700000090.0)
+    """
+    if hr_t_s is None:
+        return None
+    return assessed_at(source_t0, hr_t_s, made_at - max(0.0, t_s - hr_t_s))
+
+
 def systems_report(
     casualty_id: int,
     *,
@@ -218,9 +245,12 @@ def systems_report(
     assessed_at: float,
     team: str | None = None,
     system: str | None = None,
+    hr_bpm: float | None = None,
+    hr_assessed_at: float | None = None,
 ) -> dict[str, Any] | None:
     """One casualty's draft in the systems layout (module doc); None when nothing was
-    assessed. Its times are ``assessed_at`` (wall clock) until ``finish_report``.
+    assessed. Its times are ``assessed_at`` (wall clock; the heart rate's
+    ``hr_assessed_at``, default the same) until ``finish_report``.
 
     Examples
     --------
@@ -231,8 +261,12 @@ def systems_report(
 'respiratory_distress': 0}
     >>> finish_report(d, now=1012.5)["rr"]
     {'value': 18, 'time_ago': 12.5}
+    >>> d = systems_report(2, rr_bpm=None, distress=None, location=None, assessed_at=1000.0,
+    ...                    hr_bpm=71.5, hr_assessed_at=998.0)
+    >>> finish_report(d, now=1012.5)
+    {'casualty_id': 2, 'hr': {'value': 72, 'time_ago': 14.5}}
     """
-    if rr_bpm is None and distress is None:
+    if rr_bpm is None and distress is None and hr_bpm is None:
         return None
     report: dict[str, Any] = {"casualty_id": int(casualty_id)}
     if team is not None:
@@ -241,6 +275,9 @@ def systems_report(
         report["system"] = system
     if rr_bpm is not None:
         report["rr"] = {"value": whole_breaths(rr_bpm), "assessed_at": assessed_at}
+    if hr_bpm is not None:
+        at = assessed_at if hr_assessed_at is None else hr_assessed_at
+        report["hr"] = {"value": whole_breaths(hr_bpm), "assessed_at": at}
     if distress is not None:
         report["respiratory_distress"] = int(bool(distress))
     if location is not None:
@@ -257,12 +294,14 @@ def casualty_report(
     distress: bool | None,
     location: Location | None = None,
     drone_id: int | None = None,
+    hr_bpm: float | None = None,
 ) -> dict[str, Any] | None:
     """One casualty's report in the scorer layout (module doc); None when nothing was
     assessed.
 
     ``rr_bpm`` is the last minute's rate ending at ``t_s``, ``observed_from_s`` its first
-    measured instant; ``distress`` None when unknown.
+    measured instant; ``distress`` None when unknown; ``hr_bpm`` the last 10 s's heart
+    rate (``vitals.heart_rate``), None when not measured.
 
     Examples
     --------
@@ -273,8 +312,11 @@ def casualty_report(
      'injuries': {'respiratory_distress': False}}
     >>> casualty_report(0, rr_bpm=None, t_s=20.0, observed_from_s=5.0, distress=None) is None
     True
+    >>> casualty_report(1, rr_bpm=16.0, t_s=20.0, observed_from_s=5.0, distress=None,
+    ...                 hr_bpm=129.6)["vitals"]
+    {'respiration_rate': 16, 'heart_rate': 130}
     """
-    if rr_bpm is None and distress is None:
+    if rr_bpm is None and distress is None and hr_bpm is None:
         return None
     start = t_s if observed_from_s is None else observed_from_s
     report: dict[str, Any] = {
@@ -287,8 +329,13 @@ def casualty_report(
         report["drone_id"] = int(drone_id)
     if location is not None:
         report["location"] = location.to_dict()
+    vitals = {}
     if rr_bpm is not None:
-        report["vitals"] = {"respiration_rate": whole_breaths(rr_bpm)}
+        vitals["respiration_rate"] = whole_breaths(rr_bpm)
+    if hr_bpm is not None:
+        vitals["heart_rate"] = whole_breaths(hr_bpm)
+    if vitals:
+        report["vitals"] = vitals
     if distress is not None:
         report["injuries"] = {"respiratory_distress": bool(distress)}
     return report
@@ -374,6 +421,7 @@ def reports_from(
     for cid, entry in entries:
         minute = entry.get("rr_60s") or {}
         t_s = minute.get("t_s", 0.0)
+        hr_bpm, hr_t = entry.get("hr_10s_bpm"), entry.get("hr_end_s")
         r = layout.draft(
             ids(cid) if ids is not None else cid,
             rr_bpm=entry.get("rr_60s_bpm"),
@@ -382,6 +430,8 @@ def reports_from(
             distress=entry.get("respiratory_distress"),
             location=(located or {}).get(cid, location),
             assessed_at=assessed_at(source_t0, t_s, made_at),
+            hr_bpm=hr_bpm,
+            hr_assessed_at=hr_assessed(source_t0, hr_t, t_s, made_at),
         )
         if r is None:
             continue

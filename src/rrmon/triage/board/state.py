@@ -5,6 +5,10 @@ verdict of ``rrmon.breathing.aggregate.verdict_of`` (an apnea going on, else the
 judged of the last windows), START's hint (``rrmon.triage.start.triage_hint``) on that
 verdict and the minute's rate, and the distress the monitor computed. An apnea or
 hypopnea is one line, updated as it deepens or ends (events are kept by their id).
+Beside the rate, the heart rate of the last 10 s (``hr_10s_bpm``, issue 32): the last
+measured one with the moment it was measured (``hr_assessed_unix``: its last window's
+end on the wall clock; the page shows its age), and, where the latest update has none,
+why (``hr_reason``). A rate never measured is never shown.
 
 The board is an output: a record or an image it cannot take is a warning
 (``warnings``), never an error that ends the monitor.
@@ -102,6 +106,9 @@ class CasualtyBoard:
                 "events": [],
                 "t_s": None,
                 "assessed_unix": None,
+                "hr_10s_bpm": None,
+                "hr_reason": None,
+                "hr_assessed_unix": None,
                 "thumb": 0,
             },
         )
@@ -167,8 +174,25 @@ class CasualtyBoard:
             t_s=t,
         )
         self._verdict(cid, card, record)
+        now = time.time()
         if rr is not None or record.get("respiratory_distress") is not None:
-            card["assessed_unix"] = time.time()
+            card["assessed_unix"] = now
+        self._heart(card, record, t, now)
+
+    @staticmethod
+    def _heart(card: dict[str, Any], record: Record, t: float, now: float) -> None:
+        """The card's heart rate after ``record`` (module doc)."""
+        if "hr_status" not in record:
+            return  # heart rate off: the card says nothing of it
+        hr = record.get("hr_10s_bpm")
+        card["hr_reason"] = record.get("hr_reason") if hr is None else None
+        if hr is None:
+            if card["hr_reason"] is None:
+                card["hr_reason"] = "not in the last 10 s"
+            return
+        end = record.get("hr_end_s")
+        ago = max(0.0, t - float(end)) if end is not None else 0.0
+        card.update(hr_10s_bpm=hr, hr_assessed_unix=now - ago)
 
     def wants_image(self, t_s: float) -> bool:
         return self._last_thumb is None or t_s - self._last_thumb >= THUMB_EVERY_S

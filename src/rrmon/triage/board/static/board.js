@@ -26,6 +26,8 @@ function makeCard(id) {
     "<h2></h2><img class='thumb' alt='blurred view of the casualty' hidden>" +
     "<div><span class='rr' data-field='rr'></span> <span class='unit'>breaths/min, last minute</span></div>" +
     "<div class='trend' data-field='trend'></div>" +
+    "<div><span class='hr' data-field='hr'></span> <span class='unit'>beats/min, last 10 s</span> " +
+    "<span class='unit' data-field='hr_ago'></span></div>" +
     "<dl><dt>breathing</dt><dd data-field='breathing'></dd>" +
     "<dt>distress</dt><dd data-field='distress'></dd>" +
     "<dt>START</dt><dd data-field='triage'></dd>" +
@@ -51,6 +53,10 @@ function render(c) {
   field(card, "measured").textContent =
     c.measured_fraction === null ? "–" : Math.round(100 * c.measured_fraction) + " % of the minute";
   card.dataset.assessed = text(c.assessed_unix, "");
+  field(card, "hr").textContent = c.hr_10s_bpm === null || c.hr_10s_bpm === undefined
+    ? "–" : String(Math.round(c.hr_10s_bpm));
+  card.dataset.hrAssessed = text(c.hr_assessed_unix, "");
+  card.dataset.hrReason = text(c.hr_reason, "");
   const list = field(card, "events");
   list.replaceChildren(...c.events.map((e) => {
     const li = document.createElement("li");
@@ -70,6 +76,10 @@ function tick() {
   for (const card of cards.children) {
     const t = parseFloat(card.dataset.assessed);
     field(card, "ago").textContent = isNaN(t) ? "not yet" : Math.max(0, Math.round(now - t)) + " s ago";
+    const h = parseFloat(card.dataset.hrAssessed);
+    const why = card.dataset.hrReason ? " (now: " + card.dataset.hrReason + ")" : "";
+    field(card, "hr_ago").textContent =
+      (isNaN(h) ? "not measured" : Math.max(0, Math.round(now - h)) + " s ago") + why;
   }
 }
 
