@@ -401,22 +401,20 @@ def skin_sample(
     chans = 1 if crop.ndim == 2 else crop.shape[2]
     move = np.zeros(2) if shift is None else np.asarray(shift, dtype=np.float64)
     region = w > 0 if area is None else np.asarray(area, dtype=bool)
-    if crop.ndim == 2:
-        sat = crop >= CLIP_LEVEL
-        luma = crop.astype(np.float64)
-    else:
-        sat = (crop >= CLIP_LEVEL).any(axis=2)
-        luma = crop.astype(np.float64) @ np.array([0.299, 0.587, 0.114])
+    sat = crop >= CLIP_LEVEL if crop.ndim == 2 else (crop >= CLIP_LEVEL).any(axis=2)
     clipped = float(sat[region].mean()) if region.any() else 0.0
     if total <= 0:
         nan = np.full(chans, np.nan)
         return SkinSample(nan, 0.0, clipped, float("nan"), np.full(2, np.nan), move, key)
     px = crop.reshape(-1, chans).astype(np.float64)
     colour = w.reshape(-1) @ px / total
-    ys, xs = np.mgrid[y0:y1, x0:x1]
-    centre = np.array([float((w * xs).sum() / total), float((w * ys).sum() / total)]) + move
+    # the weighted centroid from the weights' row and column sums, and the level from the
+    # mean colour (luma is linear in it): the same numbers as per pixel, at a frame's cost
+    cx = float(w.sum(axis=0) @ np.arange(x0, x0 + w.shape[1], dtype=np.float64) / total)
+    cy = float(w.sum(axis=1) @ np.arange(y0, y0 + w.shape[0], dtype=np.float64) / total)
+    centre = np.array([cx, cy]) + move
     pixels = float(np.count_nonzero(w >= SKIN_WEIGHT))
-    level = float((w * luma).sum() / total)
+    level = float(colour[0] if chans == 1 else colour @ np.array([0.299, 0.587, 0.114]))
     return SkinSample(colour, pixels, clipped, level, centre, move, key)
 
 
