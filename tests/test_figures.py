@@ -63,3 +63,43 @@ def test_the_legend_is_clear_of_the_apnea_label() -> None:
         assert box.x1 <= fig.bbox.x1 and box.y0 >= 0  # and inside the figure
     finally:
         plt.close(fig)
+
+
+def _pulse_windows():
+    from rrmon.pulse.reasons import PulseReason
+    from rrmon.pulse.window import PulseWindow
+
+    out = []
+    for k, end in enumerate(range(12, 20)):
+        t = np.linspace(end - 1.0, end, 30)
+        ok = k % 3 != 0
+        out.append(
+            PulseWindow(end - 10.0, end, "ok" if ok else "unknown", 72.0 if ok else None, 0.6,
+                        4.0, "pos", None if ok else PulseReason.SQI,
+                        trace_t=t, trace_y=np.sin(2 * np.pi * 1.2 * t))
+        )  # fmt: skip
+    return out
+
+
+def test_the_pulse_trace_is_a_panel_under_the_breathing_trace() -> None:
+    from rrmon.outputs.figures import PULSE_LEGEND
+
+    fig = signals_figure(_windows(), "demo", 16.7, [APNEA], pulse=[(_pulse_windows(), 72.0)])
+    try:
+        breathing, pulse = fig.axes
+        assert breathing.get_position().y0 > pulse.get_position().y1  # under it
+        assert pulse.get_title() == "pulse  HR 72.0 BPM"
+        rated = [ln for ln in pulse.lines if ln.get_marker() == "v"]
+        assert len(rated) == 5 and "72" in {t.get_text() for t in pulse.texts}
+        assert "sqi" in {t.get_text() for t in pulse.texts}  # a rejected window's reason
+        assert {t.get_text() for t in fig.texts} == {LEGEND, PULSE_LEGEND}
+    finally:
+        plt.close(fig)
+
+
+def test_without_pulse_windows_there_is_no_pulse_panel() -> None:
+    fig = signals_figure(_windows(), "demo", 16.7, [APNEA], pulse=[([], None)])
+    try:
+        assert len(fig.axes) == 1 and {t.get_text() for t in fig.texts} == {LEGEND}
+    finally:
+        plt.close(fig)

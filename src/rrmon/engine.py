@@ -389,6 +389,7 @@ class Engine:
             vibration_hz=vibration,
             camera_moving=moving,
             settings=self.pulse,
+            whole_trace=buf is None or buf.analysed == 0,
         )
         if buf is not None:
             buf.analysed += 1

@@ -1,5 +1,6 @@
-"""Figures: the band-passed signal with SQI-rejected windows (paper Fig. "signals") and
-the ROI overlay (keypoints, chest ROI, 64 grid blocks).
+"""Figures: the band-passed signal with SQI-rejected windows (paper Fig. "signals"), under
+it the pulse (issue 32) with its rejected windows, and the ROI overlay (keypoints, chest
+ROI, 64 grid blocks).
 
 Privacy: images of people are written with faces blurred unless ``blur=False``
 (``--no-blur``; how, in ``rrmon.outputs.overlay``). Which people and regions apply is decided by
@@ -21,6 +22,9 @@ import numpy as np  # noqa: E402
 from rrmon.breathing.presence import Event  # noqa: E402
 from rrmon.breathing.window import WindowResult  # noqa: E402
 from rrmon.outputs.atomic import atomic_path  # noqa: E402
+from rrmon.pulse.window import PulseWindow  # noqa: E402
+
+PulseRow = Sequence[PulseWindow] | None  # a panel's heart-rate windows (None: no panel)
 
 
 def draw_signal_panel(
@@ -83,6 +87,38 @@ def draw_signal_panel(
     ax.set_title(label.strip(), fontsize=9)
 
 
+def draw_pulse_panel(ax: plt.Axes, windows: Sequence[PulseWindow], hr_bpm: float | None) -> None:
+    """The pulse over time, under the breathing signal: each heart-rate window's newest
+    hop of the chosen method's band-passed pulse (``PulseWindow.trace_t``/``trace_y``, in
+    units of its standard deviation; all of the first window), rejected windows' hops
+    shaded red with their reason, rated ones marked with their rate."""
+    ends = [w.end_s for w in windows]
+    hop = float(np.median(np.diff(ends))) if len(ends) > 1 else 0.0
+    traced = [w for w in windows if w.trace_t.size]
+    if traced:
+        for w in traced:
+            ax.plot(w.trace_t, w.trace_y, lw=0.6, color="tab:red")
+    top = 3.0
+    last_reason = None
+    for i, w in enumerate(windows):
+        lo = w.start_s if i == 0 or hop <= 0 else w.end_s - hop
+        if not w.accepted:
+            ax.axvspan(lo, w.end_s, color="red", alpha=0.12, lw=0)
+            if w.reason is not None and w.reason != last_reason:
+                ax.annotate(str(w.reason), (lo, -1.15 * top), fontsize=6, color="0.35")
+            last_reason = w.reason
+        else:
+            last_reason = None
+            mid = (lo + w.end_s) / 2
+            ax.plot([mid], [1.05 * top], marker="v", color="tab:green", ms=4)
+            ax.annotate(f"{w.hr_bpm:.0f}", (mid, 1.12 * top), ha="center", fontsize=6)
+    ax.set_ylim(-1.3 * top, 1.3 * top)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("pulse (SD)")
+    label = "pulse" + (f"  HR {hr_bpm:.1f} BPM" if hr_bpm is not None else "  HR not measured")
+    ax.set_title(label, fontsize=9)
+
+
 def save_signals_png(
     path: str | Path,
     windows: Sequence[WindowResult],
@@ -90,13 +126,15 @@ def save_signals_png(
     rr_bpm: float | None,
     events: Sequence[Event] = (),
     rows: Sequence[tuple[str, Sequence[WindowResult], float | None, Sequence[Event]]] = (),
+    pulse: Sequence[tuple[PulseRow, float | None]] = (),
 ) -> Path:
     """``signals.png``: one panel as in the paper's signal figure, events marked.
 
     With ``rows`` (``--people all``: a title, windows, rate and events per person) one
-    panel per person instead.
+    panel per person instead. ``pulse``: each panel's heart-rate windows and rate, drawn
+    in a panel under it (``draw_pulse_panel``; None or an empty list: none).
     """
-    fig = signals_figure(windows, title, rr_bpm, events, rows)
+    fig = signals_figure(windows, title, rr_bpm, events, rows, pulse)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
@@ -107,6 +145,11 @@ LEGEND = (
     "each stretch = a window's newest step: red = rejected, ▼ = accepted, its RR (BPM);"
     " hatched = apnea / hypopnea; grey ▽ (RR) = accepted inside an apnea, no breaths counted"
 )
+PULSE_LEGEND = (
+    "pulse: each stretch = a heart-rate window's newest hop (the chosen method, band-passed,"
+    " in SD): red = rejected, its reason; ▼ = rated, its HR (BPM)"
+)
+PULSE_LEGEND_IN = 0.15  # the pulse legend's line, above the breathing legend's
 LEGEND_IN = 0.3  # inches below the panels for the legend, clear of every label in them
 
 
@@ -116,16 +159,44 @@ def signals_figure(
     rr_bpm: float | None,
     events: Sequence[Event] = (),
     rows: Sequence[tuple[str, Sequence[WindowResult], float | None, Sequence[Event]]] = (),
+    pulse: Sequence[tuple[PulseRow, float | None]] = (),
 ) -> plt.Figure:
-    """The figure ``save_signals_png`` writes: the panels, and the legend below them
-    (outside every panel, so no event's label or trace covers it)."""
+    """The figure ``save_signals_png`` writes: the panels, each breathing panel with its
+    pulse panel under it where it has one, and the legend below them (outside every
+    panel, so no event's label or trace covers it)."""
     panels = list(rows) or [(title, windows, rr_bpm, events)]
-    height = 3.2 * len(panels) + LEGEND_IN
-    fig, axes = plt.subplots(len(panels), 1, figsize=(10, height), dpi=110, squeeze=False)
-    for a, (label, ws, rr, evs) in zip(axes[:, 0], panels, strict=True):
-        draw_signal_panel(a, ws, label, rr, evs)
+    pulses = list(pulse) + [(None, None)] * (len(panels) - len(pulse))
+    kinds: list[tuple[str, object]] = []
+    for panel, (pw, hr) in zip(panels, pulses, strict=True):
+        kinds.append(("breathing", panel))
+        if pw:
+            kinds.append(("pulse", (pw, hr)))
+    ratios = [3.2 if k == "breathing" else 2.2 for k, _ in kinds]
+    has_pulse = any(k == "pulse" for k, _ in kinds)
+    legend_in = LEGEND_IN + (PULSE_LEGEND_IN if has_pulse else 0.0)
+    height = sum(ratios) + legend_in
+    fig, axes = plt.subplots(
+        len(kinds), 1, figsize=(10, height), dpi=110, squeeze=False,
+        gridspec_kw={"height_ratios": ratios},
+    )  # fmt: skip
+    above = None
+    for a, (kind, item) in zip(axes[:, 0], kinds, strict=True):
+        if kind == "breathing":
+            label, ws, rr, evs = item  # type: ignore[misc]
+            draw_signal_panel(a, ws, label, rr, evs)
+            above = a
+        else:
+            pw, hr = item  # type: ignore[misc]
+            draw_pulse_panel(a, pw, hr)
+            if above is not None:  # one time axis for the two panels of a subject
+                (l0, h0), (l1, h1) = above.get_xlim(), a.get_xlim()
+                for ax in (above, a):
+                    ax.set_xlim(min(l0, l1), max(h0, h1))
+    if has_pulse:
+        fig.text(0.01, (0.08 + PULSE_LEGEND_IN) / height, PULSE_LEGEND, fontsize=7,
+                 color="0.3", va="bottom")  # fmt: skip
     fig.text(0.01, 0.08 / height, LEGEND, fontsize=7, color="0.3", va="bottom")
-    fig.tight_layout(rect=(0, LEGEND_IN / height, 1, 1))
+    fig.tight_layout(rect=(0, legend_in / height, 1, 1))
     return fig
 
 

@@ -155,11 +155,16 @@ def _write(
     write_json(files.path("report.json"), report)
     write_windows_csv(files.path("windows.csv"), report)
     title = f"{report['modality']} / {report['platform']} — {Path(report['input']).name}"
-    rows = []
+    rows, pulse = [], []
     for p in report.get("people", []):
         mine = run.log.for_person(p["id"])
         rate = "no rate" if p["rr_bpm"] is None else f"{p['rr_bpm']:.1f} BPM"
         rows.append((f"person {p['id']}: {rate}, {p['triage']}", mine.windows, None, mine.events))
+        pulse.append((mine.pulse_windows(p["id"]), p.get("hr_bpm")))
+    if not rows:
+        subject = run.engine.subject
+        pid = subject.track_id if subject is not None else None
+        pulse.append((run.log.pulse_windows(pid), report.get("hr_bpm")))
     save_signals_png(
         files.path("signals.png"),
         run.log.windows,
@@ -167,6 +172,7 @@ def _write(
         report["rr_bpm"],
         run.log.events,
         rows=rows,
+        pulse=pulse,
     )
     if rec is not None and frame is not None and regions is not None:
         people, sharp = regions

@@ -1,5 +1,10 @@
 """One heart-rate window: skin colour in, a rate with its SNR and reason out (issue 32).
 
+Its parts live by idea: the thresholds in ``rrmon.pulse.settings``, the skin track and
+the removal of its motion in ``rrmon.pulse.track``, the reading of a spectrum (the SNR,
+breathing harmonics, vibration) in ``rrmon.pulse.spectrum``; here the window itself:
+``input_gates``, then ``read_pulse``, in ``analyse_pulse``.
+
 Per window of ``PulseSettings.window_s`` (10 s, the span the DARPA Triage Challenge
 scores) every ``hop_s`` (1 s): the skin samples of the window (``SkinTrack``, one row per
 frame, from ``rrmon.pulse.skin``) pass the ordered gates of ``rrmon.pulse.gates.GATES``;
@@ -53,195 +58,41 @@ from rrmon.pulse.chrominance import METHODS as SIGNALS
 from rrmon.pulse.chrominance import gray_pulse
 from rrmon.pulse.gates import GATES
 from rrmon.pulse.reasons import PulseReason, status_of
-from rrmon.pulse.skin import MIN_SKIN_PX, SkinSample
+from rrmon.pulse.settings import HR_BAND_BPM, PulseSettings
+from rrmon.pulse.spectrum import (
+    VIBRATION_HARMONICS,
+    MethodEstimate,
+    breathing_harmonic,
+    estimate,
+    snr_db,
+    template_share,
+    vibration_distance,
+)
+from rrmon.pulse.track import MIN_MOTION_PX, SkinTrack, face_motion, on_grid, remove_motion
 from rrmon.signal.filtering import bandpass, resample_uniform
 from rrmon.signal.gates import GateCheck
-from rrmon.signal.rate import subharmonic_correction
-from rrmon.signal.sqi import Spectrum, band_spectrum
 
-HR_BAND_BPM = (40.0, 180.0)  # issue 32 §2
-VIBRATION_HARMONICS = 3  # a motor's or a gait's rhythm: its fundamental and two harmonics
+__all__ = [
+    "HR_BAND_BPM",
+    "MIN_MOTION_PX",
+    "VIBRATION_HARMONICS",
+    "MethodEstimate",
+    "PulseSettings",
+    "PulseWindow",
+    "SkinTrack",
+    "analyse_pulse",
+    "breathing_harmonic",
+    "estimate",
+    "face_motion",
+    "pulse_windows",
+    "remove_motion",
+    "snr_db",
+    "template_share",
+    "vibration_distance",
+]
 _EPS = 1e-9
-
-
-@dataclass(frozen=True, slots=True)
-class PulseSettings:
-    """Every threshold of the heart-rate window (see the module docstring and ``GATES``).
-
-    ``snr_min_db`` was chosen on the simulator's tune split (``benchmarks/heart_rate.py``,
-    docs/heart-rate.md): the lowest SNR that keeps every tune window that POS, CHROM and
-    GREEN agree on within 5 BPM (the highest wrong one stood at 2.7 dB). A single
-    channel has no second method to agree with, so ``snr_min_db_mono`` is set above it
-    (the tune split's NIR windows, all right, reached 2.2 dB: too few to choose on).
-    ``max_clipped``: saturated pixels are out of the skin mask; a quarter of the face
-    saturated is an over-exposed face (the held-out subject's lit forehead is 11–17 %).
-    """
-
-    band_bpm: tuple[float, float] = HR_BAND_BPM
-    window_s: float = 10.0  # the DARPA Triage Challenge scores the last 10 s
-    hop_s: float = 1.0
-    min_fps: float = 8.0
-    max_fs: float = 30.0  # faster cameras are analysed at this rate
-    min_coverage: float = 0.8
-    max_gap_s: float = 0.5
-    min_skin_px: float = float(MIN_SKIN_PX)
-    max_clipped: float = 0.25
-    min_level: float = 25.0
-    max_light_change: float = 0.1
-    max_face_motion: float = 0.05
-    snr_min_db: float = 2.8
-    snr_min_db_mono: float = 3.5
-    agree_bpm: float = 4.0
-    template_bpm: float = 6.0  # half-width of the SNR's template around f and 2f
-    subharmonic_ratio: float = 0.5
-    harmonic_share: float = 0.25
-    harmonic_tolerance_bpm: float = 3.0
-    filter_order: int = 4
-    nfft: int = 4096
-    methods: tuple[str, ...] = ("pos", "chrom", "green")
-    remove_motion: bool = True
-
-
-@dataclass(frozen=True, slots=True)
-class SkinTrack:
-    """Skin samples of a subject, one row per frame (``rrmon.pulse.skin.SkinSample``).
-
-    ``t`` (n,) seconds, ``colour`` (n, c) mean RGB (c = 3) or level (c = 1), 0–255 (NaN
-    where no skin was seen), ``pixels``, ``clipped``, ``level`` (n,) as the sample's
-    fields, ``centre`` (n, 2) frame pixels, ``size_px`` (n,) the face's width (or the
-    fixed ROI's), ``shift`` (n, 2) the skin's displacement (px) against its mask's
-    reference and ``key`` (n,) which mask (``rrmon.pulse.skin.measure_skin``); None: no
-    motion measured (zeros, one mask).
-    """
-
-    t: np.ndarray
-    colour: np.ndarray
-    pixels: np.ndarray
-    clipped: np.ndarray
-    level: np.ndarray
-    centre: np.ndarray
-    size_px: np.ndarray
-    shift: np.ndarray | None = None
-    key: np.ndarray | None = None
-
-    @classmethod
-    def from_samples(
-        cls,
-        t: Sequence[float],
-        samples: Sequence[SkinSample | None],
-        size_px: Sequence[float] | float,
-        channels: int = 3,
-    ) -> SkinTrack:
-        """A track from per-frame samples (None: no skin in that frame)."""
-        n = len(samples)
-        colour = np.full((n, channels), np.nan)
-        pixels, clipped, level = np.zeros(n), np.full(n, np.nan), np.full(n, np.nan)
-        centre, shift = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
-        key = np.full(n, -1, dtype=np.int64)
-        for i, s in enumerate(samples):
-            if s is None:
-                continue
-            colour[i, : s.colour.size] = s.colour
-            pixels[i], clipped[i], level[i], centre[i] = s.pixels, s.clipped, s.level, s.centre
-            shift[i], key[i] = s.shift, s.key
-        size = np.broadcast_to(np.asarray(size_px, dtype=np.float64), (n,)).copy()
-        t_ = np.asarray(t, dtype=np.float64)
-        return cls(t_, colour, pixels, clipped, level, centre, size, shift, key)
-
-    def between(self, start: float, end: float) -> SkinTrack:
-        """The rows with ``start ≤ t ≤ end``."""
-        m = (self.t >= start - _EPS) & (self.t <= end + _EPS)
-        cut = [getattr(self, k) for k in _FIELDS]
-        return SkinTrack(*(None if v is None else v[m] for v in cut))
-
-    @property
-    def valid(self) -> np.ndarray:
-        """(n,) bool: the rows that hold skin."""
-        return np.isfinite(self.colour).all(axis=1) & (self.pixels > 0)
-
-    @property
-    def seen(self) -> np.ndarray:
-        """(n,) bool: the rows where a face (or the ROI) was seen, skin or not."""
-        return np.isfinite(self.clipped) | self.valid
-
-
-MIN_MOTION_PX = 0.1  # below this range of the skin's displacement nothing is fitted
-
-_FIELDS = ("t", "colour", "pixels", "clipped", "level", "centre", "size_px", "shift", "key")
-
-
-def _by_key(x: np.ndarray, key: np.ndarray) -> np.ndarray:
-    """``x`` (n, k) less its mean over each run of one ``key`` (a held mask's samples)."""
-    out = np.array(x, dtype=np.float64)
-    for k in np.unique(key):
-        m = key == k
-        out[m] -= out[m].mean(axis=0)
-    return out
-
-
-def remove_motion(
-    colour: np.ndarray,
-    shift: np.ndarray,
-    key: np.ndarray,
-    fs: float,
-    band_bpm: tuple[float, float],
-    order: int,
-) -> tuple[np.ndarray, float]:
-    """The skin colour (n, c) with what the skin's motion explains removed, and the share
-    of the colour's in-band power that was (0–1).
-
-    A fixed mask over moving skin reads a different mix of its texture: the mean colour
-    changes by −∇I·d for a displacement d (a robot's stance tremor of a tenth of a pixel
-    at 1–3 Hz changes it by more than the pulse does). ``rrmon.pulse.skin`` reads the
-    mask on the frame moved back by d; what that leaves is fitted here. Each channel's
-    relative change is fitted on the displacement (``shift`` (n, 2) px, both taken about
-    their mean within each mask ``key``, so a new mask's step is no motion), both
-    band-passed to the pulse band so that the fit answers for the band only, and the fit
-    is subtracted at every frequency, as ``rrmon.motion.compensation`` does for the
-    chest. Below ``MIN_MOTION_PX`` of motion nothing is fitted.
-
-    Examples
-    --------
-    >>> t = np.arange(0, 10, 1 / 30)
-    >>> d = 0.2 * np.c_[np.sin(2 * np.pi * 1.9 * t), np.cos(2 * np.pi * 2.3 * t)]
-    >>> colour = 120 * (1 + np.c_[0.01 * d[:, 0], 0.02 * d[:, 1], -0.01 * d[:, 0]])
-    >>> clean, share = remove_motion(colour, d, np.zeros(t.size, int), 30.0, (40, 180), 4)
-    >>> float(np.ptp(clean, axis=0).max()) < 1e-6, round(share, 3)
-    (True, 1.0)
-    """
-    x = np.asarray(colour, dtype=np.float64)
-    mean = x.mean(axis=0)
-    cn = x / np.where(np.abs(mean) > _EPS, mean, np.inf) - 1.0
-    d = np.asarray(shift, dtype=np.float64)
-    ok = np.isfinite(d).all(axis=1)
-    if ok.sum() < max(8, 0.8 * d.shape[0]):
-        return x, 0.0
-    if not ok.all():
-        idx = np.arange(d.shape[0])
-        d = np.column_stack([np.interp(idx, idx[ok], d[ok, j]) for j in range(2)])
-    if not (np.ptp(d, axis=0) >= MIN_MOTION_PX).any():
-        return x, 0.0  # the skin did not move: nothing to remove, no fit to pay for
-    d = _by_key(d, key)
-    c = _by_key(cn, key)
-    db = bandpass(d, fs, band_bpm, order)
-    cb = bandpass(c, fs, band_bpm, order)
-    beta, *_ = np.linalg.lstsq(db, cb, rcond=None)
-    total = float((cb**2).sum())
-    explained = float(((db @ beta) ** 2).sum()) / total if total > 0 else 0.0
-    clean = (c - d @ beta + cn.mean(axis=0) + 1.0) * mean
-    return clean, float(min(1.0, explained))
-
-
-@dataclass(frozen=True, slots=True)
-class MethodEstimate:
-    """One pulse method's reading of a window: its rate (None: no in-band peak), the
-    SNR (dB) and the template's share of the band's power (0–1)."""
-
-    method: str
-    hr_bpm: float | None
-    snr_db: float
-    share: float
-    correction: str = ""
+DEFAULT_SETTINGS = PulseSettings()
+_NO_TRACE = np.zeros(0, np.float32)
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,6 +118,8 @@ class PulseWindow:
     estimates: tuple[MethodEstimate, ...] = ()
     fps: float | None = None
     extra: dict = field(default_factory=dict)
+    trace_t: np.ndarray = field(default_factory=lambda: _NO_TRACE, repr=False, compare=False)
+    trace_y: np.ndarray = field(default_factory=lambda: _NO_TRACE, repr=False, compare=False)
 
     @property
     def accepted(self) -> bool:
@@ -287,132 +140,6 @@ class PulseWindow:
         }
 
 
-def template_share(spec: Spectrum, f_hz: float, half_width_hz: float) -> float:
-    """The share of the band's power within ``half_width_hz`` of ``f_hz`` and of its
-    first harmonic ``2·f_hz`` (de Haan & Jeanne 2013, SNR), in [0, 1].
-
-    Examples
-    --------
-    >>> f = np.linspace(0.5, 3.5, 301)
-    >>> spec = Spectrum(f, np.exp(-((f - 1.2) / 0.03) ** 2) + 0.001, (0.67, 3.0))
-    >>> round(template_share(spec, 1.2, 0.1), 3)
-    0.965
-    """
-    band = spec.inband
-    p = spec.power[band]
-    f = spec.f[band]
-    total = float(p.sum())
-    if total <= 0:
-        return 0.0
-    near = (np.abs(f - f_hz) <= half_width_hz) | (np.abs(f - 2.0 * f_hz) <= half_width_hz)
-    return float(p[near].sum() / total)
-
-
-def snr_db(share: float) -> float:
-    """``10·log10(S/N)`` of a template share ``S/(S + N)`` (clipped to ±60 dB)."""
-    s = float(np.clip(share, 1e-6, 1.0 - 1e-6))
-    return float(10.0 * np.log10(s / (1.0 - s)))
-
-
-def estimate(
-    x: np.ndarray, fs: float, method: str, settings: PulseSettings
-) -> tuple[MethodEstimate, Spectrum]:
-    """One pulse signal's rate, SNR and spectrum: ``x`` (n,) at ``fs`` Hz, not yet
-    band-passed.
-
-    Examples
-    --------
-    >>> t = np.arange(0, 10, 1 / 30)
-    >>> rng = np.random.default_rng(1)
-    >>> x = np.sin(2 * np.pi * 1.2 * t) + 0.3 * rng.standard_normal(t.size)
-    >>> e, _ = estimate(x, 30.0, "test", PulseSettings())
-    >>> round(e.hr_bpm), e.snr_db > 5
-    (72, True)
-    """
-    band = settings.band_bpm
-    xf = bandpass(x, fs, band, settings.filter_order)
-    n = xf.shape[0]
-    spec = band_spectrum(xf, fs, band, segment_s=n / fs, nfft=settings.nfft)
-    f_peak, p_peak = spec.peak()
-    if p_peak <= 0:
-        return MethodEstimate(method, None, snr_db(0.0), 0.0), spec
-    resolution = fs / n
-    f_hz, label = subharmonic_correction(f_peak, spec, settings.subharmonic_ratio, resolution)
-    if label:  # refine the subharmonic's own peak
-        near = np.abs(spec.f - f_hz) <= resolution / 2
-        if near.any():
-            f_hz = float(spec.f[near][np.argmax(spec.power[near])])
-    share = template_share(spec, f_hz, settings.template_bpm / 60.0)
-    return MethodEstimate(method, 60.0 * f_hz, snr_db(share), share, label), spec
-
-
-def breathing_harmonic(
-    spec: Spectrum, hr_bpm: float, rr_bpm: float | None, settings: PulseSettings
-) -> tuple[bool, float | None]:
-    """Whether the peak at ``hr_bpm`` is a harmonic of breathing at ``rr_bpm``, and the
-    largest neighbour's power over the peak's (None: the peak is no harmonic of it).
-
-    The peak is a breathing harmonic when it lies within ``harmonic_tolerance_bpm``
-    (or half a frequency bin) of k·rr (k ≥ 2) and the spectrum has a peak of its own at
-    (k − 1)·rr or (k + 1)·rr, inside the band, with ``harmonic_share`` of the peak's
-    power (see the module docstring).
-
-    Examples
-    --------
-    >>> f = np.linspace(0.5, 3.2, 541)
-    >>> bumps = lambda *hz: sum(np.exp(-((f - h) / 0.03) ** 2) for h in hz) + 1e-3
-    >>> s = PulseSettings()
-    >>> breathing_harmonic(Spectrum(f, bumps(1.0), (0.67, 3.0)), 60.0, 30.0, s)[0]
-    False
-    >>> breathing_harmonic(Spectrum(f, bumps(1.0, 1.5, 2.0), (0.67, 3.0)), 60.0, 30.0, s)[0]
-    True
-    """
-    if rr_bpm is None or rr_bpm <= 0 or not np.isfinite(rr_bpm):
-        return False, None
-    k = int(round(hr_bpm / rr_bpm))
-    resolution = float(spec.f[1] - spec.f[0]) if spec.f.size > 1 else 0.0
-    tol = max(settings.harmonic_tolerance_bpm, 30.0 * resolution)
-    if k < 2 or abs(hr_bpm - k * rr_bpm) > tol:
-        return False, None
-    p_peak = spec.power_near(hr_bpm / 60.0, tol / 60.0)
-    if p_peak <= 0:
-        return False, None
-    worst = 0.0
-    for j in (k - 1, k + 1):
-        f_j = j * rr_bpm / 60.0
-        if not spec.band_hz[0] <= f_j <= spec.band_hz[1]:
-            continue
-        if spec.has_peak_near(f_j, tol / 60.0):
-            worst = max(worst, spec.power_near(f_j, tol / 60.0) / p_peak)
-    return worst >= settings.harmonic_share, worst
-
-
-def vibration_distance(hr_bpm: float, vibration_hz: Sequence[float], fs: float) -> float | None:
-    """The distance (BPM) of ``hr_bpm`` from the nearest of the first
-    ``VIBRATION_HARMONICS`` harmonics of a vibration, or from its alias at the sampling
-    rate ``fs`` (a vibration faster than the camera folds into the band); None without
-    a vibration.
-
-    Examples
-    --------
-    A 2.6 Hz vibration sampled at 4 Hz aliases to 1.4 Hz (84 BPM):
-
-    >>> round(vibration_distance(84.5, [2.6], 4.0), 3)
-    0.5
-    """
-    best: float | None = None
-    nyq = fs / 2.0
-    for fv in vibration_hz:
-        if not fv > 0:
-            continue
-        for k in range(1, VIBRATION_HARMONICS + 1):
-            f = (k * fv) % fs
-            f = fs - f if f > nyq else f  # the alias of k·fv at fs
-            d = abs(hr_bpm - 60.0 * f)
-            best = d if best is None else min(best, d)
-    return best
-
-
 def _mono(colour: np.ndarray) -> bool:
     if colour.shape[1] == 1:
         return True
@@ -429,13 +156,18 @@ def analyse_pulse(
     rr_bpm: float | None = None,
     vibration_hz: Sequence[float] = (),
     camera_moving: bool | None = None,
-    settings: PulseSettings = PulseSettings(),
+    settings: PulseSettings = DEFAULT_SETTINGS,
+    whole_trace: bool = False,
 ) -> PulseWindow:
     """Judge and read one heart-rate window ``[start, end]`` of ``track``.
 
     ``rr_bpm`` is the breathing rate of the same window (for the harmonic gate),
     ``vibration_hz`` the robot's known vibration frequencies, ``camera_moving`` the
-    camera-motion verdict of the window (``rrmon.motion``; None: not measured). Pure.
+    camera-motion verdict of the window (``rrmon.motion``; None: not measured). The
+    gates that measure the input come first (``input_gates``), then the pulse is read
+    (``read_pulse``). The window keeps the chosen method's band-passed pulse, in units of
+    its standard deviation, over its newest ``hop_s`` (all of it with ``whole_trace``),
+    for the figure. Pure.
 
     Examples
     --------
@@ -454,43 +186,57 @@ def analyse_pulse(
     >>> analyse_pulse(track, 0.0, 10.0, modality="thermal").status
     'not_measurable'
     """
-    s = settings
     checks: list[GateCheck] = []
     info: dict = {}
+    seg = track.between(start, end)
+    seen, fps = input_gates(seg, start, end, modality, camera_moving, settings, checks, info)
+    read = None
+    if seen is not None and fps is not None:
+        read = read_pulse(seg, seen, fps, end, rr_bpm, vibration_hz, settings, checks, info,
+                          whole_trace)  # fmt: skip
+    ordered = GATES.ordered(checks)
+    code = GATES.reason(ordered)
+    reason = None if code is None else PulseReason(code)
+    status = status_of(reason)
+    if read is None:
+        return PulseWindow(start, end, status, None, 0.0, None, "", reason, ordered, (), fps, info)
+    hr, sqi, snr, method, ests, (tt, ty) = read
+    hr = hr if status == "ok" else None
+    return PulseWindow(
+        start, end, status, hr, sqi, snr, method, reason, ordered, ests, fps, info, tt, ty
+    )
 
-    def result(
-        hr: float | None = None,
-        sqi: float = 0.0,
-        snr: float | None = None,
-        method: str = "",
-        estimates: tuple[MethodEstimate, ...] = (),
-        fps: float | None = None,
-    ) -> PulseWindow:
-        ordered = GATES.ordered(checks)
-        reason = GATES.reason(ordered)
-        reason = None if reason is None else PulseReason(reason)
-        status = status_of(reason)
-        return PulseWindow(
-            start, end, status, hr if status == "ok" else None, sqi, snr, method, reason,
-            ordered, estimates, fps, info,
-        )  # fmt: skip
 
+def input_gates(
+    seg: SkinTrack,
+    start: float,
+    end: float,
+    modality: Modality | str,
+    camera_moving: bool | None,
+    s: PulseSettings,
+    checks: list[GateCheck],
+    info: dict,
+) -> tuple[np.ndarray | None, float | None]:
+    """The gates of ``GATES`` that measure the window's input (modality, frame rate,
+    face, clipping, light level, samples, gap, skin size, change of light, face and
+    camera motion), appended to ``checks`` with what they saw in ``info``. Returns the
+    rows of ``seg`` holding skin when the pulse can be read from them (else None) and
+    the samples' frame rate (None where there were none)."""
     thermal = Modality(modality) == Modality.THERMAL
     checks.append(GATES["modality"].check(not thermal, None, "thermal"))
     if thermal:
-        return result()
-    seg = track.between(start, end)
+        return None, None
     if seg.t.size < 2:  # no frame in the window: nothing seen, the rate unknown
         checks.append(GATES["face"].check(False, 0.0, 1))
-        return result()
+        return None, None
     fps = float(1.0 / np.median(np.diff(seg.t)))
     checks.append(GATES["frame_rate"].check(fps >= s.min_fps, fps, s.min_fps))
     if not fps >= s.min_fps:
-        return result(fps=fps)
+        return None, fps
     valid, seen = seg.valid, seg.seen
     checks.append(GATES["face"].check(bool(seen.any()), float(seen.sum()), 1))
     if not seen.any():
-        return result(fps=fps)
+        return None, fps
     clip = seg.clipped[seen]
     clipped = float(np.median(clip[np.isfinite(clip)])) if np.isfinite(clip).any() else 0.0
     checks.append(GATES["clipping"].check(clipped <= s.max_clipped, clipped, s.max_clipped))
@@ -508,7 +254,7 @@ def analyse_pulse(
     pixels = float(np.median(seg.pixels[valid])) if valid.any() else 0.0
     checks.append(GATES["skin_size"].check(pixels >= s.min_skin_px, pixels, s.min_skin_px))
     if not valid.any():
-        return result(fps=fps)
+        return None, fps
     smooth = max(1, int(round(0.5 * fps)))
     lv = level if level.size < smooth else np.convolve(level, np.ones(smooth) / smooth, "valid")
     change = float(np.ptp(lv) / lvl) if lvl > 0 else 0.0
@@ -522,29 +268,52 @@ def analyse_pulse(
     checks.append(GATES["camera_motion"].check(not camera_moving, None, "moving"))
     info.update(pixels=pixels, clipped=clipped, level=lvl, light_change=change, motion=motion)
     if not (covered >= s.min_coverage and gap_ok) or ts.size < 16:
-        return result(fps=fps)
+        return None, fps
+    return valid, fps
 
+
+Trace = tuple[np.ndarray, np.ndarray]
+
+
+def read_pulse(
+    seg: SkinTrack,
+    valid: np.ndarray,
+    fps: float,
+    end: float,
+    rr_bpm: float | None,
+    vibration_hz: Sequence[float],
+    s: PulseSettings,
+    checks: list[GateCheck],
+    info: dict,
+    whole_trace: bool = False,
+) -> tuple[float | None, float, float | None, str, tuple[MethodEstimate, ...], Trace]:
+    """The pulse of the skin rows ``valid`` of ``seg`` (at ``fps``): resampled, the
+    motion removed, read by each method (module docstring), the reading's gates (peak,
+    SQI, agreement, breathing harmonic, vibration) appended to ``checks``. Returns the
+    rate (None without an in-band peak), the template share (the window's ``sqi``), the
+    SNR, the method(s), every method's estimate and the chosen method's trace
+    (``analyse_pulse``)."""
+    ts = seg.t[valid]
     fs = min(fps, s.max_fs)
     grid, colour = resample_uniform(ts, seg.colour[valid], fs, ts[0], ts[-1])
     explained = 0.0
     if seg.shift is not None and s.remove_motion:
-        shift, key = _on_grid(ts, seg.shift[valid], seg.key[valid], grid)
+        shift, key = on_grid(ts, seg.shift[valid], seg.key[valid], grid)
         if shift is not None:
             colour, explained = remove_motion(colour, shift, key, fs, s.band_bpm, s.filter_order)
     info["motion_explained"] = explained
     mono = _mono(colour)
-    ests: tuple[MethodEstimate, ...]
     if mono:
-        est, spec = estimate(gray_pulse(colour[:, :1], fs), fs, "gray", s)
-        ests, specs = (est,), {"gray": spec}
+        signals = {"gray": gray_pulse(colour[:, :1], fs)}
     else:
-        pairs = [estimate(SIGNALS[m](colour, fs, s.band_bpm), fs, m, s) for m in s.methods]
-        ests = tuple(e for e, _ in pairs)
-        specs = {e.method: sp for e, sp in pairs}
+        signals = {m: SIGNALS[m](colour, fs, s.band_bpm) for m in s.methods}
+    pairs = [estimate(x, fs, m, s) for m, x in signals.items()]
+    ests = tuple(e for e, _ in pairs)
+    specs = {e.method: sp for e, sp in pairs}
     rated = [e for e in ests if e.hr_bpm is not None]
     checks.append(GATES["peak"].check(bool(rated), None, f"{s.band_bpm[0]:g}–{s.band_bpm[1]:g}"))
     if not rated:
-        return result(estimates=ests, fps=fps)
+        return None, 0.0, None, "", ests, (_NO_TRACE, _NO_TRACE)
     best = max(rated, key=lambda e: e.share)
     hr, method, share = float(best.hr_bpm), best.method, best.share  # type: ignore[arg-type]
     threshold = s.snr_min_db_mono if mono else s.snr_min_db
@@ -569,47 +338,21 @@ def analyse_pulse(
             dist is None or dist > s.harmonic_tolerance_bpm, dist, s.harmonic_tolerance_bpm
         )
     )
-    return result(hr, share, best.snr_db, method, ests, fps)
+    trace = pulse_trace(grid, signals[best.method], fs, s, None if whole_trace else end)
+    return hr, share, best.snr_db, method, ests, trace
 
 
-def _on_grid(
-    ts: np.ndarray, shift: np.ndarray, key: np.ndarray | None, grid: np.ndarray
-) -> tuple[np.ndarray | None, np.ndarray]:
-    """The skin's displacement and mask key on the uniform ``grid`` (None: too few
-    displacements measured to use)."""
-    ok = np.isfinite(shift).all(axis=1)
-    keys = np.zeros(ts.size, dtype=np.int64) if key is None else np.asarray(key)
-    at = np.clip(np.searchsorted(ts, grid, side="right") - 1, 0, ts.size - 1)
-    if ok.sum() < max(8, 0.8 * ok.size):
-        return None, keys[at]
-    filled = np.column_stack([np.interp(ts, ts[ok], shift[ok, j]) for j in range(2)])
-    # a mask's reference restarts its displacement: interpolate within a key only
-    out = np.column_stack([np.interp(grid, ts, filled[:, j]) for j in range(2)])
-    k = keys[at]
-    step = np.flatnonzero(np.diff(k)) + 1
-    for i in step:  # the grid sample straddling a new mask takes the new mask's value
-        out[i] = filled[np.searchsorted(ts, grid[i], side="left").clip(0, ts.size - 1)]
-    return out, k
-
-
-def face_motion(seg: SkinTrack, valid: np.ndarray, size: float) -> float:
-    """The skin's rms displacement in a window over the face's width ``size``: from the
-    measured shift about each mask's mean where there is one, else from the centroid."""
-    if size <= 0:
-        return 0.0
-    if seg.shift is not None:
-        d = seg.shift[valid]
-        ok = np.isfinite(d).all(axis=1)
-        if ok.sum() >= 2:
-            key = np.zeros(ok.sum(), int) if seg.key is None else seg.key[valid][ok]
-            d = _by_key(d[ok], key)
-            return float(np.sqrt((d**2).sum(axis=1).mean()) / size)
-    cen = seg.centre[valid]
-    ok = np.isfinite(cen).all(axis=1)
-    if ok.sum() < 2:
-        return 0.0
-    d = cen[ok] - cen[ok].mean(axis=0)
-    return float(np.sqrt((d**2).sum(axis=1).mean()) / size)
+def pulse_trace(
+    grid: np.ndarray, x: np.ndarray, fs: float, s: PulseSettings, end: float | None
+) -> Trace:
+    """A pulse signal ``x`` on ``grid`` band-passed and in units of its standard
+    deviation, from ``end − hop_s`` on (all of it for None): a window's stretch of the
+    figure's pulse trace."""
+    xf = bandpass(np.asarray(x, dtype=np.float64), fs, s.band_bpm, s.filter_order)
+    sd = float(np.std(xf))
+    y = xf / sd if sd > 0 else xf
+    keep = np.ones(grid.size, bool) if end is None else grid > end - s.hop_s - _EPS
+    return grid[keep].astype(np.float32), y[keep].astype(np.float32)
 
 
 def pulse_windows(
@@ -618,7 +361,7 @@ def pulse_windows(
     modality: Modality | str = Modality.RGB,
     rr_bpm: float | None = None,
     vibration_hz: Sequence[float] = (),
-    settings: PulseSettings = PulseSettings(),
+    settings: PulseSettings = DEFAULT_SETTINGS,
     start: float | None = None,
     end: float | None = None,
 ) -> list[PulseWindow]:
