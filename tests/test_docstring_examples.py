@@ -30,6 +30,9 @@ STAGES = (
     "rrmon.sinks.casualty",
     "rrmon.sinks.http",
     "rrmon.sources.platform",
+    "rrmon.frames",
+    "rrmon.commands.summary",
+    "rrmon.commands.simulate",
 )
 
 

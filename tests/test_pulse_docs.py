@@ -18,6 +18,9 @@ MODULES = (
     "rrmon.pulse.chrominance",
     "rrmon.pulse.reasons",
     "rrmon.pulse.skin",
+    "rrmon.pulse.spectrum",
+    "rrmon.pulse.stream",
+    "rrmon.pulse.track",
     "rrmon.pulse.window",
     "rrmon.simulate.pulse",
 )
