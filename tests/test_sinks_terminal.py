@@ -65,3 +65,18 @@ def test_a_switch_and_a_person_have_their_lines() -> None:
     switch = {"kind": "switch", "t_s": 22.0, "from": "rgb", "to": "nir", "reason": "dark"}
     assert update_line(switch) == "t=22.0 s  switch rgb → nir (dark)"
     assert "  person 2  window 3–18 s" in update_line({**_window(0), "person_id": 2})
+
+
+def test_a_window_line_carries_the_heart_rate_or_why_not() -> None:
+    from rrmon.sinks.terminal import update_line
+
+    base = {"kind": "window", "t_s": 20.0, "window_start_s": 5.0, "window_end_s": 20.0,
+            "sqi": 0.57, "spectral_flatness": 0.21, "peak_prominence": 5.25, "autocorr": 0.61,
+            "accepted": True, "reason": None, "rr_bpm": 15.0, "rolling_rr_bpm": 15.0,
+            "status": "ok", "modality": "rgb"}  # fmt: skip
+    assert "HR" not in update_line(base)  # heart rate off
+    line = update_line(base | {"hr_status": "ok", "hr_10s_bpm": 71.6, "hr_reason": None})
+    assert "rolling 15.0 BPM  HR 72 BPM  ok" in line
+    line = update_line(base | {"hr_status": "not_measurable", "hr_10s_bpm": None,
+                               "hr_reason": "thermal"})  # fmt: skip
+    assert "HR — (thermal)" in line

@@ -25,8 +25,28 @@ def terminal_sink(console: Console, title: str) -> LiveDisplay | LogLines:
     return LiveDisplay(console, title) if console.is_terminal else LogLines(console, title)
 
 
+def hr_text(record: Record) -> str:
+    """An update's heart rate (the last 10 s), or why there is none; empty where heart
+    rate is off.
+
+    >>> hr_text({"hr_status": "ok", "hr_10s_bpm": 71.6, "hr_reason": None})
+    'HR 72 BPM'
+    >>> hr_text({"hr_status": "unknown", "hr_10s_bpm": None, "hr_reason": "sqi"})
+    'HR — (sqi)'
+    >>> hr_text({})
+    ''
+    """
+    if "hr_status" not in record:
+        return ""
+    hr = record.get("hr_10s_bpm")
+    if hr is None:
+        return f"HR — ({record.get('hr_reason') or record['hr_status']})"
+    return f"HR {round(hr)} BPM"
+
+
 def update_line(record: Record) -> str:
-    """One update as a log's line: a window's rates and SQI, an event, a switch.
+    """One update as a log's line: a window's rates and SQI, an event, a switch; the
+    heart rate beside the rates where it is measured (``hr_text``).
 
     >>> update_line({"kind": "window", "t_s": 20.0, "window_start_s": 5.0,
     ...     "window_end_s": 20.0, "sqi": 0.57, "spectral_flatness": 0.21,
@@ -48,10 +68,12 @@ rolling 16.7 BPM  ok  rgb'
     )
     verdict = "accepted" if r["accepted"] else (r["reason"] or "rejected")
     who = f"person {r['person_id']}  " if r.get("person_id") is not None else ""
+    hr = hr_text(r)
     return (
         f"{t}  {who}window {r['window_start_s']:.0f}–{r['window_end_s']:.0f} s  "
         f"SQI {_fmt(r['sqi'], '.2f')} ({parts})  {verdict}  RR {_fmt(r['rr_bpm'], '.1f')}  "
-        f"rolling {_fmt(r['rolling_rr_bpm'], '.1f')} BPM  {r['status']}  {r['modality']}"
+        f"rolling {_fmt(r['rolling_rr_bpm'], '.1f')} BPM  {hr + '  ' if hr else ''}"
+        f"{r['status']}  {r['modality']}"
     )
 
 
@@ -95,6 +117,7 @@ class LiveDisplay:
                 ("RR ", "bold"),
                 (f"{rr} BPM", "bold green" if record["status"] == "ok" else "bold yellow"),
                 f"  (last {record['horizon_s']:g} s, {record['rolling_windows']} windows)  ",
+                (hr_text(record) + "  ", "bold") if hr_text(record) else "",
                 (record["status"], style),
                 f"  {record['modality']}  t={record['t_s']:.0f} s",
             )
