@@ -191,3 +191,9 @@ def test_the_skin_buffer_is_bounded_by_what_the_next_window_needs() -> None:
 
 def test_an_empty_log_has_no_pulse_windows() -> None:
     assert WindowLog().pulse_windows(None) == []
+
+
+def test_an_input_shorter_than_one_window_says_so() -> None:
+    _, log, report = analyse(skin_frames(72.0, seconds=6.0))
+    assert log.pulse_windows(None) == [] and report["hr_windows"] == []
+    assert report["hr_bpm"] is None and report["hr_reason"] == "too_few_samples"

@@ -157,7 +157,8 @@ def session_hr(windows: Sequence[PulseWindow], now_s: float | None = None) -> He
     hr = aggregate_hr(ws)
     recent = recent_hr(ws, now) if now is not None else None
     rated = len(_rated(ws))
-    reason = None if hr is not None else (_reason(ws) or PulseReason.NO_FACE)
+    # no window at all: the input was shorter than one window
+    reason = None if hr is not None else (_reason(ws) or PulseReason.TOO_FEW_SAMPLES)
     if hr is not None:
         status = "ok"
     elif reason in NOT_MEASURABLE:
