@@ -197,3 +197,11 @@ def test_an_input_shorter_than_one_window_says_so() -> None:
     _, log, report = analyse(skin_frames(72.0, seconds=6.0))
     assert log.pulse_windows(None) == [] and report["hr_windows"] == []
     assert report["hr_bpm"] is None and report["hr_reason"] == "too_few_samples"
+
+
+def test_nir_is_read_as_one_channel() -> None:
+    engine, log, _ = analyse(skin_frames(72.0, seconds=12.0, gray=True), modality=Modality.NIR)
+    (buf,) = engine._skin.values()
+    assert buf.channels == 1
+    read = [w for w in log.pulse_windows(None) if w.method]
+    assert read and all(w.method == "gray" for w in read)
