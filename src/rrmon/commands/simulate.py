@@ -197,6 +197,9 @@ def simulate_command(
     sway: float = typer.Option(
         1.0, help="scale of the postural sway (1: physiological, 0: perfectly still)"
     ),
+    vibration: float = typer.Option(
+        1.0, help="scale of the standing robot's shake (1: default, 0: a rigid tripod)"
+    ),
     people: int | None = typer.Option(None, help="number of people in the scene (1–4)"),
     person_breathing: str | None = typer.Option(
         None, help="breathing of each person, e.g. steady:10,steady:18,paper"
@@ -250,6 +253,7 @@ def simulate_command(
         head=head,
         cover=cover,
         sway=sway,
+        vibration=vibration,
         robot=RobotMotion(
             robot_motion.strip().lower(),
             approach_to,

@@ -248,7 +248,9 @@ def _render(
         camera, env, times, scenario.lights_off_at, primary.placement.distance_m, layers.gain
     )
     gain = gain * illumination_drift(times, scenario.seed)
-    shake = exposed_shake(times, exposure, camera.focal_px, camera.quadruped, scenario.seed)
+    shake = scenario.vibration * exposed_shake(
+        times, exposure, camera.focal_px, camera.quadruped, scenario.seed
+    )
     path = camera_path(
         scenario.robot, camera.platform, times, camera.focal_px, scenario.distance_m, scenario.seed
     )

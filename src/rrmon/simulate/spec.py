@@ -108,6 +108,10 @@ class Scenario:
     sway:
         Scale of everyone's postural sway (``rrmon.simulate.physiology``): 1 is the
         documented physiological amount, 0 a body that stands perfectly still.
+    vibration:
+        Scale of the standing robot's own shake (``rrmon.simulate.motion``: motor
+        vibration and a quadruped's stance tremor): 1 is the simulator's assumed amount,
+        0 a camera on a rigid tripod, 5 a shake of about 1 mrad rms.
     variation:
         Garment, room, compression, noise, defocus and light of the session
         (``rrmon.simulate.randomize``); ``None`` renders the default look.
@@ -137,6 +141,7 @@ class Scenario:
     cover: str | None = None
     others: tuple[PersonSpec, ...] = ()
     sway: float = 1.0
+    vibration: float = 1.0
     variation: Variation | None = None
     robot: RobotMotion = RobotMotion()
     heart_rate: float | str | None = None
@@ -179,6 +184,8 @@ class Scenario:
         check_lying(self.orientation, self.head, self.cover)
         if not 0.0 <= self.sway <= 5.0:
             raise UsageError(f"--sway must be 0–5 (1: physiological), got {self.sway:g}")
+        if not 0.0 <= self.vibration <= 20.0:
+            raise UsageError(f"--vibration must be 0–20 (1: the default), got {self.vibration:g}")
         if len(self.others) > MAX_PEOPLE - 1:
             raise UsageError(f"at most {MAX_PEOPLE} people in a scene, got {1 + len(self.others)}")
         for other in self.others:
