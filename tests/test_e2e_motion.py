@@ -198,3 +198,21 @@ def test_robot_motion_options_are_checked(tmp_path):
     assert (
         doc["robot_motion"]["kind"] == "pan" and len(doc["robot_motion"]["frames"]["dx_px"]) == 30
     )
+
+
+def test_standing_robot_shake_on_a_still_camera_is_not_camera_moving(tmp_path):
+    """A still camera whose standing robot shakes five times the simulator's default
+    (about 1 mrad, 0.6 px rms at 640 px: twice the old moving threshold, which called
+    every window moving), compressed: the compensation leaves a few hundredths of a pixel
+    in the band, far below 1 mm of breathing at 3 m, so no window is `camera_moving` and
+    the monitor would announce no `robot_moving` (issue 31, item 4)."""
+    from rrmon.simulate.randomize import Variation
+
+    path, _ = _video(
+        tmp_path, "shake", distance_m=3.0, pose="seated", breathing="steady:15", seed=7,
+        vibration=5.0, variation=Variation(crf=28),
+    )  # fmt: skip
+    windows = _report(path)["windows"]
+    assert all(w["motion_rms_px"] > 0.32 for w in windows)  # the old rule's "moving"
+    assert not any(w["camera_moving"] for w in windows)
+    assert all(w["motion_left_px"] < 0.1 for w in windows)

@@ -127,7 +127,8 @@ def camera(t: np.ndarray, seed: int, in_band: float) -> np.ndarray:
     return np.stack([0.3 * bob + 0.5 * in_band * sway, bob + in_band * sway], axis=1)
 
 
-def summary(t: np.ndarray, shift: np.ndarray):
+def summary(t: np.ndarray, shift: np.ndarray, precision_px: float | None = None):
+    """The window's motion summary; ``precision_px`` each frame's estimate error."""
     from rrmon.motion.summary import EgoMotionSummary
 
     n = t.size
@@ -142,6 +143,7 @@ def summary(t: np.ndarray, shift: np.ndarray):
         640,
         shift,
         np.zeros(n, bool),
+        None if precision_px is None else np.full(n, precision_px),
     )
 
 
@@ -154,12 +156,12 @@ def chest(t: np.ndarray, shift: np.ndarray, breathing: float, seed: int) -> np.n
     return shift @ gains + breath + 0.05 * rng.standard_normal((t.size, 64))
 
 
-def analysed(x, t, motion=None):
+def analysed(x, t, motion=None, px_per_m=None):
     from rrmon.breathing.window import WindowMethod, analyse_window
     from rrmon.config import Modality, load_profile
 
     m = WindowMethod.from_profile(load_profile(), Modality.RGB)
-    return analyse_window(t, x, start=10.0, end=25.0, method=m, motion=motion)
+    return analyse_window(t, x, start=10.0, end=25.0, method=m, motion=motion, px_per_m=px_per_m)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -234,6 +236,57 @@ def test_still_camera_is_judged_as_without_motion():
         without.rr_bpm,
         without.reason,
     )
+
+
+def vibration(t: np.ndarray, seed: int, rms_px: float) -> np.ndarray:
+    """A standing robot's shake (px, x and y): 12 random sinusoids of 6–15 Hz per axis
+    (``rrmon.simulate.motion``), aliased by the frame rate, of ``rms_px`` in all."""
+    rng = np.random.default_rng([seed, 5])
+    f, p = rng.uniform(6.0, 15.0, (2, 12)), rng.uniform(0, 6.3, (2, 12))
+    x = np.sin(2 * np.pi * f[:, :, None] * t + p[:, :, None]).sum(1).T
+    return rms_px * x / np.sqrt((x**2).sum(1).mean())
+
+
+PX_PER_M = 150.0  # a subject at 3 m on a 640-px frame: 1 mm of breathing is 0.15 px
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_standing_robot_vibration_is_not_camera_moving(seed):
+    """A still camera on a standing robot that shakes by 0.6 px rms (twice the old
+    threshold of 0.32 px at 640 px; every window of a tripod video was called moving):
+    the compensation removes it to within its estimate's error, far below 1 mm of
+    breathing at the subject's scale, so the window is not moving; it concludes as a
+    still one does and gives the rate."""
+    t = np.arange(0, 25, 1 / FS)
+    shift = vibration(t, seed, 0.6)
+    x = chest(t, shift, breathing=0.4, seed=seed)
+    w, history = analysed(x, t, summary(t, shift, 0.1), px_per_m=PX_PER_M)
+    assert w.camera_moving is False and w.accepted, w.reason
+    assert abs(w.rr_bpm - 15.0) < 1.0
+    assert w.motion_rms_px > 0.5 and w.motion_left_px < 0.15
+    assert history.breathing != type(history.breathing)()  # the baseline advanced
+    # without the subject's scale nothing weighs it: moving, as before
+    unscaled, _ = analysed(x, t, summary(t, shift))
+    assert unscaled.camera_moving is True
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_trotting_camera_is_still_moving_at_the_subjects_scale(seed):
+    t = np.arange(0, 25, 1 / FS)
+    shift = camera(t, seed, in_band=0.15)
+    w, _ = analysed(chest(t, shift, breathing=0.4, seed=seed), t, summary(t, shift, 0.1), PX_PER_M)
+    assert w.camera_moving is True and w.accepted, w.reason
+    assert abs(w.rr_bpm - 15.0) < 1.0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_camera_sway_that_explains_the_chest_is_moving_at_the_subjects_scale(seed):
+    """A sub-pixel in-band sway with no breathing: compensable, but the fit explains the
+    chest's power (camera_explained fails), so more was there than it could vouch for."""
+    t = np.arange(0, 25, 1 / FS)
+    shift = 0.6 * (camera(t, seed, in_band=1.0) - camera(t, seed, in_band=0.0))
+    w, _ = analysed(chest(t, shift, breathing=0.0, seed=seed), t, summary(t, shift, 0.1), PX_PER_M)
+    assert w.camera_moving is True and not w.accepted and w.reason == "camera_motion"
 
 
 # ---------------------------------------------------------------- blocks that follow the camera

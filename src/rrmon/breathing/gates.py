@@ -47,7 +47,7 @@ MOVING_CANNOT_CONCLUDE = (
 )
 
 _POSE = "the pose stage's record, where the window has no samples and no chest ROI was found"
-_MOVING = "in a moving window"
+_MOVING = "in a compensated window"
 
 GATES = GateTable(
     "breathing",

@@ -35,8 +35,11 @@ class WindowResult:
     ``motion_*`` fields the camera's own motion at the chest over the window
     (``MotionCheck``; None without a measurement): rms displacement, rotation and zoom
     ranges, the fit's residual, the motion's dominant frequency and the share of the
-    chest's in-band power it explained; ``camera_moving`` whether it counted as moving
-    (by the image's estimate or the robot's own IMU and odometry); the ``platform_*``
+    chest's in-band power it explained, and what a compensation leaves of it in the band
+    (``motion_left_px``, compensated windows only); ``camera_moving`` whether it counted
+    as moving: more motion than the compensation removes, weighed against the chest's
+    breathing (``rrmon.motion.compensation.in_proportion``), or the robot's own IMU and
+    odometry say so; the ``platform_*``
     fields the robot's rms angular rate and speed and the chest's image displacement
     they imply (``rrmon.motion.platform.PlatformCheck``; None without their samples);
     ``chest_motion_px`` the chest's fast rigid motion where the camera's was not measured
@@ -81,6 +84,7 @@ class WindowResult:
     motion_residual_px: float | None = None
     motion_hz: float | None = None
     motion_explained: float | None = None
+    motion_left_px: float | None = None
     platform_angular_rate_dps: float | None = None
     platform_speed_mps: float | None = None
     platform_motion_px: float | None = None
@@ -155,6 +159,7 @@ class WindowResult:
                 "motion_residual_px": rounded(self.motion_residual_px, 3),
                 "motion_hz": rounded(self.motion_hz, 3),
                 "motion_explained": rounded(self.motion_explained, 4),
+                "motion_left_px": rounded(self.motion_left_px, 4),
                 "platform_angular_rate_dps": rounded(self.platform_angular_rate_dps, 3),
                 "platform_speed_mps": rounded(self.platform_speed_mps, 3),
                 "platform_motion_px": rounded(self.platform_motion_px, 3),

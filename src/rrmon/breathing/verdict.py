@@ -182,7 +182,7 @@ def judge_measure(
         top = top_k_by_periodicity(filt, fs, method.band_bpm, method.top_k, method.welch_segment_s)
     else:
         top = top_k_by_energy(filt, method.top_k)
-    if move is not None and move.moving:
+    if move is not None and move.compensated:
         share = explained_share(
             before[:, top], filt[:, top], fs, method.band_bpm, method.welch_segment_s
         )

@@ -51,6 +51,7 @@ from rrmon.motion.chest import fast_motion
 from rrmon.motion.compensation import (
     MotionCheck,
     compensate_motion,
+    in_proportion,
     motion_check,
     motion_regressors,
 )
@@ -152,7 +153,7 @@ def prepare_measures(
 
     The samples of ``[start - history_s, end]`` are resampled at ``fps``; a measure's
     camera motion is its own ``ego`` or ``motion``, moving also where the robot's own
-    motion (``platform``) says so, and a moving window's blocks are cleaned of it
+    motion (``platform``) says so, and a compensated window's blocks are cleaned of it
     (``rrmon.motion.compensation.compensate_motion``) before their amplitude is read.
     """
     seg = (t >= start - method.history_s - _EPS) & (t <= end + _EPS)
@@ -166,11 +167,11 @@ def prepare_measures(
         if s.background is not None:
             bu = resample_uniform(ts, s.background[seg], fps, t_first, end)[1]
         ego = s.ego if s.ego is not None else motion
-        mc = motion_check(ego, start, end, method.ego) if ego is not None else None
+        mc = None if ego is None else motion_check(ego, start, end, method.ego, method.band_bpm)
         if mc is not None and platform is not None and platform.moving and not mc.moving:
-            mc = dataclasses.replace(mc, moving=True)  # the robot says so
+            mc = dataclasses.replace(mc, moving=True, compensated=True)  # the robot says so
         before = bandpass(xu, fps, method.band_bpm, method.filter_order)[-n_win:]
-        if mc is not None and mc.moving:
+        if mc is not None and mc.compensated:
             assert ego is not None
             regressors = motion_regressors(ego, fps, t_first, end)
             xu = compensate_motion(xu, regressors)
@@ -214,15 +215,20 @@ def motion_gates(
     fps: float,
     method: WindowMethod,
     unmeasured_width_px: int | None,
+    px_per_m: float | None = None,
 ) -> tuple[dict, tuple[GateCheck, ...], bool]:
     """The window's motion: its report fields, its motion gates and whether it moved.
 
-    ``move`` is the camera's motion over the window in the chosen measure (moving: the
-    camera gates apply); without it, the robot's own motion (``platform``) gives the
-    ``platform_motion`` gate, and without either, where the camera's motion was looked
-    for and could not be measured (``unmeasured_width_px``), the chest's own fast
-    displacement (``chest``, the displacement measure; ``rrmon.motion.chest``) gives
-    ``chest_motion``.
+    ``move`` is the camera's motion over the window in the chosen measure (compensated:
+    the camera gates apply); the window moved where that motion is more than the
+    compensation removes, weighed against the chest's breathing at the subject's scale
+    ``px_per_m`` (``rrmon.motion.compensation.in_proportion``), where the robot's own
+    motion says so, or where a camera gate failed (the compensation could not vouch for
+    the chest signal: more than it removed was left); without it, the robot's own
+    motion (``platform``) gives the ``platform_motion`` gate, and without either, where
+    the camera's motion was looked for and could not be measured
+    (``unmeasured_width_px``), the chest's own fast displacement (``chest``, the
+    displacement measure; ``rrmon.motion.chest``) gives ``chest_motion``.
     """
     fields: dict = {}
     if platform is not None:
@@ -233,16 +239,24 @@ def motion_gates(
             platform_motion_px=platform.motion_px,
         )
     if move is not None:
+        gates = camera_gates(move, method.ego) if move.compensated else ()
+        robot_says = platform is not None and platform.moving
+        moved = (
+            robot_says
+            or in_proportion(move, px_per_m, method.breathing.min_excursion_mm)
+            or any(not g.passed for g in gates)
+        )
         fields |= dict(
-            camera_moving=move.moving,
+            camera_moving=moved,
             motion_rms_px=move.rms_px,
             motion_rotation_deg=move.rotation_deg,
             motion_scale_pct=move.scale_pct,
             motion_residual_px=move.residual_px,
             motion_hz=move.hz,
             motion_explained=move.explained,
+            motion_left_px=move.left_px if move.compensated else None,
         )
-        return fields, camera_gates(move, method.ego) if move.moving else (), move.moving
+        return fields, gates, moved
     if platform is not None:
         # where the robot's own motion was read and held still, a fast chest motion is the
         # body's (a shivering casualty), and breathing can still be read beside it
@@ -408,7 +422,7 @@ def analyse_window(
         limits=limits,
     )
     fields, moving, moved = motion_gates(
-        move, platform, measures.get(MOTION), fps, method, unmeasured_width_px
+        move, platform, measures.get(MOTION), fps, method, unmeasured_width_px, px_per_m
     )
     judged = check.gates  # with breathing.gate off, the breathing rule rejects nothing
     if not method.breathing.gate:
