@@ -29,20 +29,12 @@ def ctrl_c_is_handled() -> Iterator[None]:
     signal.signal(signal.SIGINT, previous)
 
 
-@pytest.fixture(scope="session", autouse=True)
-def own_state_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+@pytest.fixture(autouse=True)
+def own_state_folder(tmp_path_factory: pytest.TempPathFactory, monkeypatch) -> None:
     """rrmon's state (the outboxes, the mission's casualty counter: ``rrmon.sinks.outbox``)
-    in a folder of the test session's own, for the commands the tests start too: a test
-    never numbers a user's casualties or replays a user's reports."""
-    import os
-
-    before = os.environ.get("XDG_STATE_HOME")
-    os.environ["XDG_STATE_HOME"] = str(tmp_path_factory.mktemp("state"))
-    yield
-    if before is None:
-        del os.environ["XDG_STATE_HOME"]
-    else:
-        os.environ["XDG_STATE_HOME"] = before
+    in a folder of each test's own, for the commands it starts too: a test never numbers
+    a user's casualties or replays a user's reports, and each test starts a new mission."""
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path_factory.mktemp("state")))
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -105,3 +97,13 @@ def empty_scene_video(video_dir: Path) -> Path:
     noise = rng.integers(-3, 4, (300, 180, 320, 3))
     frames = np.clip(wall + noise, 0, 255).astype(np.uint8)
     return write_video(video_dir / "empty.mp4", frames)
+
+
+@pytest.fixture
+def every_rate_ok(tmp_path: Path) -> str:
+    """A ``--config`` whose tolerance (15 BPM) makes every measured minute ``ok``: for the
+    tests of where and when casualty reports go, not of how sure a rate is (that is
+    ``tests/test_uncertainty.py``'s): an ``uncertain`` minute's report carries no ``rr``."""
+    path = tmp_path / "every_rate_ok.yaml"
+    path.write_text("rate:\n  ok_tolerance_bpm: 15.0\n")
+    return str(path)

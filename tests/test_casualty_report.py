@@ -502,10 +502,12 @@ def _north_east(report: dict) -> tuple[float, float]:
 
 
 @pytest.mark.slow
-def test_a_bag_with_a_fix_places_the_casualty(tmp_path: Path, located_bag: Path) -> None:
+def test_a_bag_with_a_fix_places_the_casualty(
+    tmp_path: Path, located_bag: Path, every_rate_ok: str
+) -> None:
     out = tmp_path / "reports.json"
     cmd = [sys.executable, "-m", "rrmon", "analyze", str(located_bag), "-q"]
-    cmd += ["--casualty-report", str(out), *GEO]
+    cmd += ["--casualty-report", str(out), *GEO, "--config", every_rate_ok]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     (report,) = json.loads(out.read_text())

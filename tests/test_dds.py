@@ -431,7 +431,9 @@ def test_monitor_places_casualties_from_live_fix_and_camera_info_topics(
          "--ros2-qos", "reliable", "--stall", "1.5", "-q", "--jsonl", str(live),
          "--casualty-reports", str(lines), "--json", str(tmp_path / "live.json"), *GEO,
          "--casualty-format", "scorer"],
-        env=dds_env, stdout=subprocess.PIPE, text=True,
+        # a mission of its own: the bag read beside it numbers its casualty from 1 too
+        env=dds_env | {"XDG_STATE_HOME": str(tmp_path / "live-state")},
+        stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     procs.append(monitor)
     # the same bag read directly, while the robot publishes it live

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rrmon.breathing.aggregate import STATUSES
+from rrmon.breathing.aggregate import RATED, STATUSES
 from rrmon.config import Modality
 from rrmon.session.analysis import Request, analyze
 
@@ -64,7 +64,8 @@ def test_steady_breathing_rate_within_one_bpm(steady_video, tmp_path):
 def test_breath_hold_windows_are_rejected(protocol_video):
     path, truth = protocol_video
     report, _ = analyze(Request(inputs={Modality.RGB: str(path)}))
-    assert report["status"] == "ok"
+    # its phases breathe at different rates, so the session's rate may be uncertain
+    assert report["status"] in RATED
     inside = [w for w in report["windows"] if w["start_s"] >= 30.0 and w["end_s"] <= 50.0]
     assert inside, "the protocol video must have windows inside the hold"
     assert not any(w["accepted"] for w in inside)
@@ -101,7 +102,7 @@ def test_real_webcam_video_if_available():
 
         pytest.skip("../shared/data/real is not available")
     report, _ = analyze(Request(inputs={Modality.RGB: str(video)}))
-    assert report["status"] == "ok"
+    assert report["status"] in RATED  # ok, or uncertain where its windows' rates spread
     assert abs(report["rr_bpm"] - 17.0) <= 1.0
     assert "left_hip" not in report["roi"]["keypoints_used"]
 

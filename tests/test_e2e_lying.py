@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from conftest import write_video
 
+from rrmon.breathing.aggregate import RATED
 from rrmon.config import Modality
 from rrmon.pose.passes import KNOWN_PASSES
 from rrmon.session.analysis import Request, analyze
@@ -47,7 +48,7 @@ def test_a_turned_subject_at_2m_gives_its_rate(steady_video, tmp_path) -> None:
     intensity = {"signal": {"measure": "intensity"}}
     turned = str(turned_video(path, tmp_path / "t.mp4"))
     report, _ = analyze(Request(inputs={Modality.RGB: turned}, overrides=intensity))
-    assert report["status"] == "ok", report["pose"]
+    assert report["status"] in RATED, report["pose"]  # uncertain where few windows had a rate
     assert abs(report["rr_bpm"] - truth["truth"]["expected_rr_bpm"]) <= 1.0
     assert report["pose"]["pass"] in KNOWN_PASSES
     assert report["roi"]["keypoints_used"] and 0 < report["roi"]["confidence"] <= 1

@@ -483,7 +483,7 @@ def test_reports_on_the_ros2_topic_over_dds(tmp_path: Path, monkeypatch) -> None
 
 @pytest.mark.slow
 def test_monitor_writes_posts_and_keeps_the_same_reports(
-    tmp_path: Path, endpoints: list[Endpoint]
+    tmp_path: Path, endpoints: list[Endpoint], every_rate_ok: str
 ) -> None:
     from rrmon.triage.casualty import report_errors
 
@@ -499,6 +499,7 @@ def test_monitor_writes_posts_and_keeps_the_same_reports(
     cmd += ["--casualty-reports", str(lines), "--location", "48.1,11.5", "--system", "1"]
     cmd += ["--report-url", ep.url, "--report-token-file", str(tmp_path / "token")]
     cmd += ["--report-outbox", str(tmp_path / "outbox"), "--json", str(tmp_path / "r.json")]
+    cmd += ["--config", every_rate_ok]
     proc = subprocess.run([*cmd, "--new-mission"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     written = [json.loads(line) for line in lines.read_text().splitlines()]

@@ -14,6 +14,7 @@ from test_faults_engine import person
 from test_motion_map import PATCH, shifted, texture
 from test_pose_passes import UprightOnly, marker_frame
 
+from rrmon.breathing.aggregate import RATED
 from rrmon.config import Modality, load_profile
 from rrmon.engine import Engine, run
 from rrmon.frames import ArrayFrame
@@ -72,7 +73,8 @@ def test_a_breathing_chest_nobody_detects_is_found_by_the_motion_map() -> None:
     x0, y0, x1, y1 = roi["box"]
     px0, py0, px1, py1 = PATCH
     assert x0 < (px0 + px1) / 2 < x1 and y0 < (py0 + py1) / 2 < y1
-    assert report["status"] == "ok" and abs(report["rr_bpm"] - RATE_BPM) <= 1.0
+    # one window had the ROI for a whole window: its rate, uncertain as a lonely window's is
+    assert report["status"] in RATED and abs(report["rr_bpm"] - RATE_BPM) <= 1.0
     assert report["pose"]["pass"] is None  # pose never found the subject
     assert "subject_lost" not in {w["reason"] for w in report["windows"]}
     # pose kept looking, at bounded cost: the extra passes at most every PASSES_EVERY_S
