@@ -19,6 +19,7 @@ from rrmon.engine import Engine, run
 from rrmon.frames import ArrayFrame
 from rrmon.motion.map import MAX_CONFIDENCE
 from rrmon.outputs.report import build_report
+from rrmon.pose import Person
 from rrmon.pose.tracker import PASSES_EVERY_S, RETRY_S
 
 PROFILE = load_profile("generic")
@@ -169,3 +170,56 @@ def test_a_subject_found_only_on_the_mean_says_so_in_pose_pass() -> None:
     report = build_report(engine, log, input_name="test", modality_reason="test")
     assert report["pose"]["pass"] == "upright_mean"
     assert report["roi"]["box"] is not None
+
+
+# --- no phantom person (issue 31, item 5) --------------------------------------------
+class OneOff(Nobody):
+    """Finds nobody, except once: ``found`` in the ``at``-th turned view it is shown (a
+    rotated pass's false positive in an empty room)."""
+
+    def __init__(self, found, at: int = 3) -> None:
+        super().__init__()
+        self.found, self.at, self.turned = found, at, 0
+
+    def detect(self, rgb: np.ndarray) -> list:
+        super().detect(rgb)
+        if rgb.shape[0] <= rgb.shape[1]:
+            return []  # the upright view: nothing
+        self.turned += 1
+        return [self.found] if self.turned == self.at else []
+
+
+def _junk() -> Person:
+    """A box whose keypoints are all below any confidence: no torso, no chest ROI."""
+    return Person(box=(40.0, 40.0, 140.0, 300.0), score=0.3, keypoints=np.zeros((17, 3)))
+
+
+@pytest.mark.parametrize(
+    "found", [person(100, 180, 120, 260), _junk()], ids=["plausible", "junk keypoints"]
+)
+def test_an_empty_room_with_a_one_off_rotated_detection_is_no_person(found) -> None:
+    pose = OneOff(found)
+    report, engine = analyse(scene("still", duration_s=35.0), pose)
+    assert pose.turned >= pose.at  # the phantom was shown to the tracker
+    assert not engine.tracker.subject.counted
+    assert report["status"] == "no_person" and report["rr_bpm"] is None
+    assert report["failure_stage"] == "pose_detection"
+
+
+def test_a_lying_subject_seen_at_every_detection_is_a_person() -> None:
+    img = marker_frame((220, 180), (250, 180), (380, 180))  # lying, head to the left
+    frames = [ArrayFrame(t, img) for t in np.arange(0, 25, 0.5)]
+    report, engine = analyse(frames, UprightOnly())
+    subject = engine.tracker.subject
+    # tracked from the first detection (the first frame after the 3 s discarded): no
+    # samples lost waiting for the second, which makes it count as a person
+    assert subject.counted and subject.roi_since == 3.0
+    assert report["status"] != "no_person" and report["pose"]["pass"] == "rotated_90"
+
+
+def test_a_detection_elsewhere_does_not_confirm_a_one_off() -> None:
+    tracker = Engine(PROFILE, Modality.RGB, pose=Nobody()).tracker
+    assert not tracker._persists(person(10, 60, 10, 50), 0.0)
+    assert not tracker._persists(person(400, 460, 200, 260), 1.0)  # not the same place
+    assert tracker._persists(person(12, 62, 11, 51), 10.0)  # the first, 10 s later
+    assert not tracker._persists(person(400, 460, 200, 260), 45.0)  # 44 s: too long ago

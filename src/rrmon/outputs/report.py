@@ -164,7 +164,7 @@ def _status(
     return decide_status(
         windows,
         rr,
-        subject_found=subject is not None and subject.roi is not None,
+        subject_found=subject is not None and subject.counted,
         failure_stage=failure.stage if failure else None,
         rr_ci=rr_ci,
         tolerance_bpm=tolerance_bpm,

@@ -126,6 +126,16 @@ class Subject:
         self._sensitivity_pending = False
         self.sensitivity: np.ndarray | None = None  # intensity per pixel of vertical shift
         self.px_per_m: float | None = None  # the subject's scale, from the torso keypoints
+        # a pose-found subject counts as a person once a second detection has seen them
+        # at the same place (``rrmon.pose.tracker``: persistence); a fixed ROI, the motion
+        # map's agreeing maps and a ByteTrack identity are confirmed by their own rules
+        self.confirmed = track_id is not None
+
+    @property
+    def counted(self) -> bool:
+        """Whether this subject counts as a person: a chest ROI, and a detection that
+        persisted (``confirmed``); a one-off detection is no one (issue 31, item 5)."""
+        return self.roi is not None and self.confirmed
 
     @property
     def n_chest(self) -> int:

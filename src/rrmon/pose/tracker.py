@@ -23,6 +23,22 @@ the paper the ``Tracker`` runs pose again every ``pose.redetect_s`` seconds:
   enlarged crop around the map's box, and a keypoint ROI replaces the map's as soon as
   one is found.
 
+A detection counts as a person only when it persists (issue 31, item 5: an empty room
+must be ``no_person``): a pose model's false positives are one-off, a casualty is still.
+This is the tentative-track rule of multi-object trackers (SORT, Bewley et al. 2016,
+``min_hits``; DeepSORT, Wojke et al. 2017, ``n_init``; ByteTrack, Zhang et al. 2022,
+whose new tracks are activated by the next frame that matches them), at the
+re-detection rate: a person whose torso gives a chest ROI (the keypoint plausibility of
+``rrmon.pose.roi.chest_roi``: shoulders and hips or their stand-ins, a torso that does
+not collapse to a point) is tracked at once, so a real subject loses no samples, but
+counts as a person (``Subject.confirmed``, ``Subject.counted``) only once another
+detection within ``PERSIST_S`` seconds has found a person at the same place (boxes
+overlapping by IoU ≥ ``PERSIST_IOU``, the re-finding rule of ``rrmon.pose.identity``).
+Likewise a person whose keypoints give no chest ROI is reported as a keypoint failure
+only when seen twice. An unconfirmed subject without a rate is ``no_person``. With
+``pose.redetect_s`` 0 (never look again) there is nothing to persist over: the first
+detection counts.
+
 A ``Subject`` (``rrmon.pose.subject``) holds one tracked person's state. A fixed ROI
 (``fixed_roi``) replaces pose detection altogether.
 """
@@ -50,7 +66,7 @@ from rrmon.motion.map import (
     motion_map,
 )
 from rrmon.pose.passes import PassOutcome, chain, find_subject
-from rrmon.pose.roi import ChestRoi, RoiFailure, chest_roi
+from rrmon.pose.roi import ChestRoi, RoiFailure, box_iou, chest_roi
 from rrmon.pose.subject import MOTION_MAP, Subject
 from rrmon.pose.types import Person, PoseEstimator
 from rrmon.signal.blocks import (
@@ -67,6 +83,8 @@ FIXED_ROI = "fixed ROI"
 MEAN = "mean"  # suffix of pose.pass for a subject found on the mean of recent frames
 PASSES_EVERY_S = 5.0  # while nothing is found, the extra detection passes run this often
 MAP_EVERY_S = 5.0  # how often the motion map is judged while it is collecting
+PERSIST_S = 30.0  # a detection is confirmed by another this recent at the same place
+PERSIST_IOU = 0.3  # "the same place": person boxes this close (rrmon.pose.identity)
 
 
 class Tracker:
@@ -109,6 +127,17 @@ class Tracker:
         self._last_map: MotionMap | None = None
         self._average_s = average_s if pose is not None else 0.0
         self._recent: deque[Frame] = deque(maxlen=MAX_AVERAGE_FRAMES)
+        self._sightings: deque[tuple[float, Box]] = deque()  # (t, person box), PERSIST_S
+
+    def _persists(self, person: Person, t: float) -> bool:
+        """Record a sighting of ``person`` at ``t``; whether an earlier one within
+        ``PERSIST_S`` saw a person at the same place (see the module docstring)."""
+        while self._sightings and t - self._sightings[0][0] > PERSIST_S:
+            self._sightings.popleft()
+        box = tuple(int(round(v)) for v in person.box)
+        again = any(box_iou(b, box) >= PERSIST_IOU for _, b in self._sightings)
+        self._sightings.append((t, box))
+        return again or self.cfg.redetect_s <= 0
 
     def observe(self, frame: Frame, t: float, channel: Channel = "gray") -> Subject:
         """Look at a frame (``t`` on the engine's clock); detects when it is due.
@@ -178,6 +207,7 @@ class Tracker:
             return  # acted on only when the next map, MAP_EVERY_S later, agrees
         assert found.box is not None
         rec.mapped(found, frame.rgb())
+        subject.confirmed = True  # two agreeing maps, MAP_EVERY_S apart, persisted
         subject.px_per_m = None  # no keypoints: the map's subject has no known scale
         person_box = tuple(int(round(v)) for v in person.box) if person is not None else found.box
         subject.set_roi(found.box, t, person_box=person_box)
@@ -194,6 +224,7 @@ class Tracker:
             box = fixed(frame.shape) if callable(fixed) else fixed
             self._next_detect = math.inf
             subject.set_roi(box, t, person_box=box)
+            subject.confirmed = True  # the user's ROI: no detection to doubt
             if rec.frame_rgb is None:
                 rec.frame_rgb = frame.rgb()
                 rec.roi_method = "fixed"
@@ -234,8 +265,9 @@ class Tracker:
                 rec.failure = RoiFailure("pose_detection", "no person detected")
             return
         subject.misses = []
+        persists = self._persists(person, t)
         if isinstance(roi, RoiFailure):
-            if subject.roi is None:
+            if subject.roi is None and persists:  # a one-off box is nobody's keypoints
                 rec.failure = roi
                 rec.person, rec.frame_rgb, rec.subject = person, rgb, how
                 rec.people = outcome.people
@@ -245,6 +277,7 @@ class Tracker:
             person, roi, rgb, how, label or outcome.pass_name, outcome.people, t,
             self.cfg.roi_move_iou, force=mapped,
         )  # fmt: skip
+        subject.confirmed = subject.confirmed or persists
 
     def _mean_image(self, frame: Frame) -> np.ndarray | None:
         """The mean of the frames of the last ``average_s`` seconds up to ``frame``

@@ -389,7 +389,7 @@ class Monitor:
         return decide_status(
             [w],
             rolling,
-            subject_found=subject is not None and subject.roi is not None,
+            subject_found=subject is not None and subject.counted,
             failure_stage=failure.stage if failure is not None else None,
             source_lost=any(a < end and b > start for a, b in self._lost),
             rr_ci=rolling_ci_bpm,
