@@ -17,9 +17,10 @@ from rrmon.simulate.pulse import mean_rate
 
 pytestmark = pytest.mark.slow
 
-# SPOT's RGB camera at half its width, 30 fps, lightly encoded (CRF 10): the pulse of a
-# face at 2 m survives the encoder (docs/heart-rate.md, "Skin limit")
-HR_VIDEO = ("--resolution", "960x540", "--fps", "30", "--crf", "10", "--distance", "2")
+# 1280x720 at 30 fps, lightly encoded (CRF 10): the pulse of a face at 2 m survives the
+# encoder (docs/heart-rate.md, "Skin limit"), and 26 s hold windows far enough apart to
+# corroborate each other (rrmon.pulse.aggregate.corroborated)
+HR_VIDEO = ("--resolution", "1280x720", "--fps", "30", "--crf", "10", "--distance", "2")
 
 
 def _simulate(monkeypatch, *args: str) -> int:
@@ -36,7 +37,7 @@ def hr_video(tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("hr") / "hr72.mp4"
     mp = pytest.MonkeyPatch()
     try:
-        code = _simulate(mp, str(out), *HR_VIDEO, "--duration", "16", "--seed", "7",
+        code = _simulate(mp, str(out), *HR_VIDEO, "--duration", "26", "--seed", "7",
                          "--breathing", "steady:15", "--heart-rate", "72")  # fmt: skip
     finally:
         mp.undo()
@@ -60,6 +61,18 @@ def test_a_pulse_at_72_at_2_m_is_measured_within_5_bpm(hr_video, capsys) -> None
         assert abs(w["hr_bpm"] - mean_rate(doc["pulse"], w["start_s"], w["end_s"])) <= 5.0
     assert abs(report["hr_bpm"] - doc["pulse"]["mean_hr_bpm"]) <= 5.0
     assert report["hr_10s_bpm"] is not None
+
+
+def test_a_video_without_a_pulse_gives_no_heart_rate(tmp_path, monkeypatch) -> None:
+    """The demo's video (no pulse rendered) had one window of 59 pass its gates, at 56
+    BPM: a lone window is not a heart rate (rrmon.pulse.aggregate.corroborated)."""
+    out = tmp_path / "nopulse.mp4"
+    code = _simulate(monkeypatch, str(out), *HR_VIDEO, "--duration", "26", "--seed", "7",
+                     "--breathing", "steady:15")  # fmt: skip
+    assert code == 0
+    report, _ = analyze(Request(inputs={Modality.RGB: str(out)}))
+    assert report["hr_bpm"] is None and report["hr_10s_bpm"] is None
+    assert report["hr_status"] == "unknown"
 
 
 def test_people_all_gives_each_person_their_heart_rate(hr_video) -> None:

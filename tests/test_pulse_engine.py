@@ -22,7 +22,7 @@ PBV = np.array([0.33, 0.77, 0.53]) / 0.77  # the blood-volume signature, green =
 
 def skin_frames(
     hr_bpm: float | None = 72.0,
-    seconds: float = 16.0,
+    seconds: float = 22.0,  # windows 5 s or more apart corroborate each other
     shape: tuple[int, int] = (120, 160),
     patch: tuple[int, int, int, int] = (40, 30, 120, 90),
     seed: int = 0,

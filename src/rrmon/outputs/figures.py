@@ -251,7 +251,7 @@ def signals_figure(
                 for ax in (above, a):
                     ax.set_xlim(min(l0, l1), max(h0, h1))
     if has_pulse:
-        fig.text(0.01, (0.08 + PULSE_LEGEND_IN) / height, PULSE_LEGEND, fontsize=7,
+        fig.text(0.01, LEGEND_IN / height, PULSE_LEGEND, fontsize=7,
                  color="0.3", va="bottom")  # fmt: skip
     fig.text(0.01, 0.08 / height, LEGEND, fontsize=7, color="0.3", va="bottom")
     fig.tight_layout(rect=(0, legend_in / height, 1, 1))

@@ -1,6 +1,17 @@
 """From heart-rate windows to the session's figures: ``hr_bpm``, ``hr_10s_bpm``, flags.
 
-* ``hr_bpm`` (``session_hr``): the SQI-weighted median of the accepted windows, the
+* Corroboration (``corroborated``): a rated window counts only where another rated
+  window agrees with it within ``CONFIRM_BPM`` and shares at most half its samples (ends
+  ``CONFIRM_SEPARATION_S`` to ``CONFIRM_HORIZON_S`` apart), the tentative-track rule of
+  multi-object trackers (SORT, ByteTrack) applied to a rate. Each window's gates hold its
+  own false alarms low, but a session judges dozens of windows (one a second), so one of
+  them passing on noise alone is to be expected: a video with no pulse at all had one
+  window of 59 rated, at 56 BPM (the demo's, at 2.95 dB against the 2.8 dB threshold). Two
+  windows on half-independent samples agreeing by chance is that chance squared, times
+  the share of the band ``CONFIRM_BPM`` covers; a heart's rate, which changes by a few
+  BPM over tens of seconds, is seen again. An uncorroborated rate is ``unknown``
+  (``UNCONFIRMED``).
+* ``hr_bpm`` (``session_hr``): the SQI-weighted median of the corroborated windows, the
   aggregation of the breathing rate (paper §III-E; ``rrmon.breathing.aggregate
   .weighted_median``), or None with the reason most windows gave.
 * ``hr_10s_bpm`` (``recent_hr``): what the DARPA Triage Challenge scores, the rate over
@@ -30,6 +41,10 @@ TRIAGE_TACHYCARDIA_BPM = 120.0  # Triage Sieve (MIMMS): priority 1
 BRADYCARDIA_BPM = 50.0  # Kusumoto et al. 2019 (ACC/AHA/HRS): sinus bradycardia
 RECENT_S = 10.0  # the DARPA Triage Challenge scores the 10 s before the report
 RECENT_OVERLAP = 0.8  # share of a window that must lie in the recent span
+CONFIRM_BPM = 5.0  # the DTC's tolerance: a rate seen again within it is the same rate
+CONFIRM_SEPARATION_S = 5.0  # half a 10 s window: the two share at most half their samples
+CONFIRM_HORIZON_S = 60.0  # a heart's rate is seen again within a minute, or not at all
+UNCONFIRMED = "unconfirmed"  # the session's reason: rated windows, none corroborated
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,7 +61,7 @@ class HeartRate:
     hr_bpm: float | None
     hr_10s_bpm: float | None
     status: str
-    reason: PulseReason | None
+    reason: PulseReason | str | None
     windows: int
     rated: int
     end_s: float | None
@@ -68,6 +83,28 @@ class HeartRate:
 
 def _rated(windows: Iterable[PulseWindow]) -> list[PulseWindow]:
     return [w for w in windows if w.accepted]
+
+
+def corroborated(windows: Iterable[PulseWindow]) -> list[PulseWindow]:
+    """The rated ``windows`` that another rated window corroborates (module docstring).
+
+    Examples
+    --------
+    >>> from rrmon.pulse.window import PulseWindow
+    >>> w = lambda end, hr: PulseWindow(end - 10, end, "ok", hr, 0.8, 4.0, "pos", None)
+    >>> [x.end_s for x in corroborated([w(20, 72.0), w(22, 73.0), w(30, 74.0), w(60, 110.0)])]
+    [20, 22, 30]
+    """
+    rated = _rated(windows)
+    return [
+        w
+        for w in rated
+        if any(
+            CONFIRM_SEPARATION_S <= abs(v.end_s - w.end_s) <= CONFIRM_HORIZON_S
+            and abs(v.hr_bpm - w.hr_bpm) <= CONFIRM_BPM
+            for v in rated
+        )
+    ]
 
 
 def aggregate_hr(windows: Iterable[PulseWindow]) -> float | None:
@@ -150,15 +187,25 @@ def session_hr(windows: Sequence[PulseWindow], now_s: float | None = None) -> He
     >>> bad = [PulseWindow(0, 10, "unknown", None, 0.1, -3.0, "pos", PulseReason.SQI)]
     >>> session_hr(bad).to_dict()["reason"]
     'sqi'
+    >>> session_hr(bad + [PulseWindow(1, 11, "ok", 56.0, 0.7, 3.0, "pos", None)]).status
+    'unknown'
     """
     ws = list(windows)
     end = max((w.end_s for w in ws), default=None)
     now = end if now_s is None else now_s
-    hr = aggregate_hr(ws)
-    recent = recent_hr(ws, now) if now is not None else None
+    seen = corroborated(ws)
+    hr = aggregate_hr(seen)
+    recent = recent_hr(seen, now) if now is not None else None
     rated = len(_rated(ws))
-    # no window at all: the input was shorter than one window
-    reason = None if hr is not None else (_reason(ws) or PulseReason.TOO_FEW_SAMPLES)
+    # rated windows, none corroborated: unknown; no window at all: the input was shorter
+    # than one window
+    reason = (
+        None
+        if hr is not None
+        else UNCONFIRMED
+        if rated
+        else (_reason(ws) or PulseReason.TOO_FEW_SAMPLES)
+    )
     if hr is not None:
         status = "ok"
     elif reason in NOT_MEASURABLE:
