@@ -115,6 +115,9 @@ def test_the_pulse_trace_is_a_panel_under_the_breathing_trace() -> None:
         assert pulse.get_title() == "pulse  HR 72.0 BPM"
         rated = [ln for ln in pulse.lines if ln.get_marker() == "v"]
         assert len(rated) == 5 and "72" in {t.get_text() for t in pulse.texts}
+        # 16 and 17 s: no other rated window 5 s or more away agrees, so they stand alone
+        alone = [ln for ln in rated if ln.get_fillstyle() == "none"]
+        assert len(alone) == 2 and "(72)" in {t.get_text() for t in pulse.texts}
         assert "sqi" in {t.get_text() for t in pulse.texts}  # a rejected window's reason
         assert {t.get_text() for t in fig.texts} == {LEGEND, PULSE_LEGEND}
     finally:

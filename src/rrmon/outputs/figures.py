@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 from rrmon.breathing.presence import Event  # noqa: E402
 from rrmon.breathing.window import WindowResult  # noqa: E402
 from rrmon.outputs.atomic import atomic_path  # noqa: E402
+from rrmon.pulse.aggregate import corroborated  # noqa: E402
 from rrmon.pulse.window import PulseWindow  # noqa: E402
 
 PulseRow = Sequence[PulseWindow] | None  # a panel's heart-rate windows (None: no panel)
@@ -140,7 +141,10 @@ def draw_pulse_panel(ax: plt.Axes, windows: Sequence[PulseWindow], hr_bpm: float
     """The pulse over time, under the breathing signal: each heart-rate window's newest
     hop of the chosen method's band-passed pulse (``PulseWindow.trace_t``/``trace_y``, in
     units of its standard deviation; all of the first window), rejected windows' hops
-    shaded red with their reason, rated ones marked with their rate."""
+    shaded red with their reason, rated ones marked with their rate: green where another
+    window corroborates it (``rrmon.pulse.aggregate.corroborated``: what the session's
+    rate is made of), grey and in brackets where it stands alone."""
+    seen = {id(w) for w in corroborated(windows)}
     ends = [w.end_s for w in windows]
     hop = float(np.median(np.diff(ends))) if len(ends) > 1 else 0.0
     traced = [w for w in windows if w.trace_t.size]
@@ -159,8 +163,12 @@ def draw_pulse_panel(ax: plt.Axes, windows: Sequence[PulseWindow], hr_bpm: float
         else:
             last_reason = None
             mid = (lo + w.end_s) / 2
-            ax.plot([mid], [1.05 * top], marker="v", color="tab:green", ms=4)
-            ax.annotate(f"{w.hr_bpm:.0f}", (mid, 1.12 * top), ha="center", fontsize=6)
+            alone = id(w) not in seen
+            colour = "0.55" if alone else "tab:green"
+            ax.plot([mid], [1.05 * top], marker="v", color=colour, ms=4,
+                    fillstyle="none" if alone else "full")  # fmt: skip
+            text = f"({w.hr_bpm:.0f})" if alone else f"{w.hr_bpm:.0f}"
+            ax.annotate(text, (mid, 1.12 * top), ha="center", fontsize=6, color=colour)
     ax.set_ylim(-1.3 * top, 1.3 * top)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("pulse (SD)")
@@ -199,8 +207,8 @@ LEGEND = (
     " the run's RR, its interval lighter"
 )
 PULSE_LEGEND = (
-    "pulse: each stretch = a heart-rate window's newest hop (the chosen method, band-passed,"
-    " in SD): red = rejected, its reason; ▼ = rated, its HR (BPM)"
+    "pulse: each stretch = a heart-rate window's newest hop (its method, band-passed, in SD):"
+    " red = rejected, its reason; ▼ = rated, its HR (BPM); grey ▽ (HR) = rated alone, not counted"
 )
 PULSE_LEGEND_IN = 0.15  # the pulse legend's line, above the breathing legend's
 LEGEND_IN = 0.45  # inches below the panels for the legend, clear of every label in them
