@@ -232,7 +232,8 @@ def file_digest(path: Path) -> str:
 
 
 def analyse(tree: Path, key: str, video: Path, cell: dict) -> tuple[dict, bool, float]:
-    """The tree's report on ``video`` through its command line; (report, cached, seconds)."""
+    """The tree's report on ``video`` through its command line, with the cell's
+    ``platform`` (default: its modality's, ``PLATFORM``); (report, cached, seconds)."""
     out = RESULTS / key / f"{video.stem}-{file_digest(video)}.json"
     if out.exists():
         return json.loads(out.read_text()), True, 0.0
@@ -241,7 +242,8 @@ def analyse(tree: Path, key: str, video: Path, cell: dict) -> tuple[dict, bool, 
     mod = cell["modality"]
     env = {**os.environ, "PYTHONPATH": str(tree / "src"), "OMP_NUM_THREADS": "1"}
     cmd = [str(PYTHON), "-m", "rrmon", "analyze", str(video), "--json", str(tmp),
-           "--modality", mod, "--platform", PLATFORM[mod], "--quiet"]  # fmt: skip
+           "--modality", mod, "--platform", cell.get("platform") or PLATFORM[mod],
+           "--quiet"]  # fmt: skip
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
     took = time.perf_counter() - t0

@@ -40,7 +40,6 @@ import hashlib
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -50,19 +49,18 @@ import numpy as np
 from scipy.optimize import linprog
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from accuracy import PLATFORM, commit_id, window_truth  # noqa: E402
+from accuracy import commit_id, window_truth  # noqa: E402
 from heldout import (  # noqa: E402
     CACHE,
     CELLS,
     FIRST_SEED,
-    PYTHON,
     REPO,
     RESULTS,
-    TIMEOUT_S,
     cell_key,
     file_digest,
     simulator_hash,
 )
+from heldout import analyse as heldout_analyse  # noqa: E402
 from heldout import video_for as heldout_video  # noqa: E402
 from motion import cases as motion_cases  # noqa: E402
 from motion import video as motion_video  # noqa: E402
@@ -146,10 +144,9 @@ def collect(todo: list[dict], key: str | None = None) -> list[dict]:
 
     def one(item: tuple[dict, Path, dict]) -> dict:
         cell, path, doc = item
-        plat = cell.get("platform") or PLATFORM[cell["modality"]]
         if fixed and not (RESULTS / key / f"{path.stem}-{file_digest(path)}.json").exists():
             raise SystemExit(f"{path.name}: no report cached under {key}")
-        report, cached, secs = analyse(key, path, cell["modality"], plat)
+        report, cached, secs = analyse(key, path, cell)
         side = RESULTS / key / f"{path.stem}-{file_digest(path)}.intervals"
         made_by = side.read_text() if side.exists() else None
         return {"cell": {k: v for k, v in cell.items() if k != "case"}, "video": path.name,
@@ -168,26 +165,15 @@ def collect(todo: list[dict], key: str | None = None) -> list[dict]:
     return rows
 
 
-def analyse(key: str, video: Path, modality: str, plat: str) -> tuple[dict, bool, float]:
-    """The working tree's report on ``video`` through its command line (as heldout.py
-    runs it), cached under ``key``; (report, cached, seconds)."""
+def analyse(key: str, video: Path, cell: dict) -> tuple[dict, bool, float]:
+    """The working tree's report on ``video`` through its command line (heldout.py's
+    ``analyse``), cached under ``key`` with the interval code that made it beside it;
+    (report, cached, seconds)."""
+    report, cached, took = heldout_analyse(REPO, key, video, cell)
     out = RESULTS / key / f"{video.stem}-{file_digest(video)}.json"
-    if out.exists():
-        return json.loads(out.read_text()), True, 0.0
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".part.json")
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "OMP_NUM_THREADS": "1"}
-    cmd = [str(PYTHON), "-m", "rrmon", "analyze", str(video), "--json", str(tmp),
-           "--modality", modality, "--platform", plat, "--quiet"]  # fmt: skip
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
-    took = time.perf_counter() - t0
-    if not tmp.exists():
-        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
-        return {"status": f"error (exit {done.returncode}): {tail[0]}"}, False, took
-    tmp.replace(out)
-    out.with_suffix(".intervals").write_text(interval_hash())
-    return json.loads(out.read_text()), False, took
+    if not cached and out.exists():
+        out.with_suffix(".intervals").write_text(interval_hash())
+    return report, cached, took
 
 
 # -- windows, sessions and minutes with their truth ---------------------------------------

@@ -33,6 +33,15 @@ STAGES = (
     "rrmon.frames",
     "rrmon.commands.summary",
     "rrmon.commands.simulate",
+    "rrmon.pulse.aggregate",
+    "rrmon.pulse.chrominance",
+    "rrmon.pulse.reasons",
+    "rrmon.pulse.skin",
+    "rrmon.pulse.spectrum",
+    "rrmon.pulse.stream",
+    "rrmon.pulse.track",
+    "rrmon.pulse.window",
+    "rrmon.simulate.pulse",
 )
 
 

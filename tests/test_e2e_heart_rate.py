@@ -5,12 +5,11 @@ person with ``--people all``, and in the summary; without the flag nothing chang
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from test_simulate_cli import _run as _simulate
 
-from rrmon import cli
 from rrmon.config import Modality
 from rrmon.session.analysis import Request, analyze
 from rrmon.simulate.pulse import mean_rate
@@ -21,15 +20,6 @@ pytestmark = pytest.mark.slow
 # encoder (docs/heart-rate.md, "Skin limit"), and 26 s hold windows far enough apart to
 # corroborate each other (rrmon.pulse.aggregate.corroborated)
 HR_VIDEO = ("--resolution", "1280x720", "--fps", "30", "--crf", "10", "--distance", "2")
-
-
-def _simulate(monkeypatch, *args: str) -> int:
-    monkeypatch.setattr(sys, "argv", ["rrmon", "simulate", *args])
-    try:
-        cli.main()
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
 
 
 @pytest.fixture(scope="module")

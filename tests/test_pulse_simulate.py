@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
+from test_simulate_randomize import _Capture
 
 import rrmon.simulate.scenario as scenario_mod
 from rrmon.config import Modality
@@ -22,25 +21,6 @@ from rrmon.simulate.pulse import (
 from rrmon.simulate.scenario import Scenario, simulate
 
 SMALL = dict(resolution=(640, 360), fps=10.0, duration_s=3.0, breathing="steady:15", seed=5)
-
-
-class _Capture:
-    """Stands in for the H.264 writer: keeps every I420 buffer the renderer hands over."""
-
-    frames: list[np.ndarray] = []
-
-    def __init__(self, path: Path, width: int, height: int, fps: float, **kw: object) -> None:
-        Path(path).write_bytes(b"")
-        _Capture.frames = []
-
-    def write(self, buf: np.ndarray) -> None:
-        _Capture.frames.append(buf.copy())
-
-    def __enter__(self) -> _Capture:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        pass
 
 
 @pytest.fixture

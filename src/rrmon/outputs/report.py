@@ -222,14 +222,8 @@ def heart_rate_fields(windows: list, now_s: float | None = None) -> dict[str, An
     """``hr_bpm``, ``hr_10s_bpm``, ``hr_status``, ``hr_reason``, ``hr_flags``,
     ``hr_end_s`` and ``hr_windows`` of one subject's heart-rate windows
     (``rrmon.pulse.aggregate.session_hr``; the module docstring)."""
-    hr = session_hr(windows, now_s)
     return {
-        "hr_bpm": rounded(hr.hr_bpm, 1),
-        "hr_10s_bpm": rounded(hr.hr_10s_bpm, 1),
-        "hr_status": hr.status,
-        "hr_reason": None if hr.reason is None else str(hr.reason),
-        "hr_flags": list(hr.flags),
-        "hr_end_s": rounded(hr.end_s, 3),
+        **session_hr(windows, now_s).fields(),
         "hr_windows": [
             {k: v for k, v in w.to_dict().items() if k in HR_WINDOW_FIELDS} for w in windows
         ],

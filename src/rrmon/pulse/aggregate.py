@@ -33,6 +33,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from rrmon.breathing.aggregate import weighted_median
+from rrmon.jsonfmt import rounded
 from rrmon.pulse.reasons import NOT_MEASURABLE, PulseReason
 from rrmon.pulse.window import PulseWindow
 
@@ -67,17 +68,17 @@ class HeartRate:
     end_s: float | None
     flags: tuple[str, ...] = ()
 
-    def to_dict(self) -> dict[str, object]:
-        """The report's ``hr`` block."""
+    def fields(self, offset_s: float = 0.0) -> dict[str, object]:
+        """The heart-rate fields of a report and of a monitor's update: ``hr_bpm``,
+        ``hr_10s_bpm``, ``hr_status``, ``hr_reason``, ``hr_flags`` and ``hr_end_s`` (the
+        last window's end, plus ``offset_s``: the monitor's session clock)."""
         return {
-            "hr_bpm": None if self.hr_bpm is None else round(self.hr_bpm, 1),
-            "hr_10s_bpm": None if self.hr_10s_bpm is None else round(self.hr_10s_bpm, 1),
-            "status": self.status,
-            "reason": None if self.reason is None else str(self.reason),
-            "windows": self.windows,
-            "rated": self.rated,
-            "end_s": self.end_s,
-            "flags": list(self.flags),
+            "hr_bpm": rounded(self.hr_bpm, 1),
+            "hr_10s_bpm": rounded(self.hr_10s_bpm, 1),
+            "hr_status": self.status,
+            "hr_reason": None if self.reason is None else str(self.reason),
+            "hr_flags": list(self.flags),
+            "hr_end_s": rounded(None if self.end_s is None else self.end_s + offset_s, 3),
         }
 
 
@@ -185,7 +186,7 @@ def session_hr(windows: Sequence[PulseWindow], now_s: float | None = None) -> He
     >>> round(hr.hr_bpm, 1), round(hr.hr_10s_bpm, 1), hr.rated
     (74.0, 74.9, 21)
     >>> bad = [PulseWindow(0, 10, "unknown", None, 0.1, -3.0, "pos", PulseReason.SQI)]
-    >>> session_hr(bad).to_dict()["reason"]
+    >>> session_hr(bad).fields()["hr_reason"]
     'sqi'
     >>> session_hr(bad + [PulseWindow(1, 11, "ok", 56.0, 0.7, 3.0, "pos", None)]).status
     'unknown'

@@ -167,15 +167,7 @@ class Monitor:
         recent = [
             p for p in seg.log.pulse_windows(w.person_id) if end - self.horizon_s < p.end_s <= end
         ]
-        hr = session_hr(recent, now_s=w.end_s)
-        return {
-            "hr_bpm": rounded(hr.hr_bpm, 1),
-            "hr_10s_bpm": rounded(hr.hr_10s_bpm, 1),
-            "hr_status": hr.status,
-            "hr_reason": None if hr.reason is None else str(hr.reason),
-            "hr_flags": list(hr.flags),
-            "hr_end_s": rounded(None if hr.end_s is None else hr.end_s + self._offset(seg), 3),
-        }
+        return session_hr(recent, now_s=w.end_s).fields(self._offset(seg))
 
     def _clock(self, frame: Frame) -> float:
         """The frame's session time: seconds since the session's first frame."""
