@@ -30,6 +30,7 @@ validation:
     anchors: warn
 nav:
   - Home: index.md
+  - Install: install.md
   - The method: method.md
   - Lying subjects: lying.md
   - Breathing and apnea: breathing.md

@@ -46,9 +46,9 @@ RR_BPM = 15.0
 
 def make_clip(path: Path, seconds: float, fps: int = 30) -> Path:
     """zidane.jpg with its torso rows shifted sinusoidally (2 px at 15 BPM), as H.264."""
-    from ultralytics.utils import ASSETS
+    from rrmon.simulate.person import PHOTOS
 
-    img = cv2.cvtColor(cv2.imread(str(ASSETS / "zidane.jpg")), cv2.COLOR_BGR2RGB)
+    img = cv2.cvtColor(cv2.imread(str(PHOTOS / "zidane.jpg")), cv2.COLOR_BGR2RGB)
     h, w = img.shape[:2]
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
     torso = np.exp(-(((ys - 0.62 * h) / (0.2 * h)) ** 2)).astype(np.float32)

@@ -44,6 +44,7 @@ from rrmon.pose.passes import View, crop_view, find_subject
 from rrmon.pose.roi import MIN_ASPECT, ChestRoi, chest_roi
 from rrmon.pose.types import choose_subject
 from rrmon.session.analysis import Request, analyze
+from rrmon.simulate.person import PHOTOS
 
 ROOT = Path(__file__).resolve().parent
 CACHE = ROOT / ".cache" / "lying"
@@ -78,9 +79,7 @@ def commit_id() -> str:
 # ----------------------------------------------------------------- 1. rotated photos
 def photo_frames(distance: float, turn: int, name: str) -> tuple[np.ndarray, tuple]:
     """A 960×540 frame with the photo's largest person lying ``distance`` m away."""
-    from ultralytics.utils import ASSETS
-
-    rgb = cv2.imread(str(ASSETS / name))[..., ::-1]
+    rgb = cv2.imread(str(PHOTOS / name))[..., ::-1]
     people = load_pose(CFG).detect(np.ascontiguousarray(rgb))
     person, _ = choose_subject(people, rgb.shape[:2])
     assert person is not None, f"{name}: no person upright"

@@ -32,14 +32,13 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "pose_backends.md"
 
 CHILD = r"""
-import importlib.util, json, resource, sys, time
+import json, resource, sys, time
 from pathlib import Path
 import cv2
 import numpy as np
 from rrmon.pose.export import ensure_onnx
 
-# ultralytics.utils.ASSETS, found without importing ultralytics (which imports torch)
-ASSETS = Path(importlib.util.find_spec("ultralytics").origin).parent / "assets"
+from rrmon.simulate.person import PHOTOS as ASSETS
 
 runtime, threads, repeat = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -49,7 +48,8 @@ if runtime == "ultralytics":
     import torch
     torch.set_num_threads(threads)
     from rrmon.pose.ultralytics_backend import UltralyticsPose
-    pose = UltralyticsPose(None, device="cpu")
+    from rrmon.pose.weights import bundled_weights
+    pose = UltralyticsPose(str(bundled_weights()), device="cpu")
 else:
     from rrmon.pose.onnx_backend import OnnxPose
     if runtime == "opencv":

@@ -39,12 +39,7 @@ def own_state_folder(tmp_path_factory: pytest.TempPathFactory, monkeypatch) -> N
 
 @pytest.fixture(scope="session", autouse=True)
 def pose_onnx() -> Path:
-    """The bundled weights' ONNX export, made before any test that analyses needs it.
-
-    ``make`` exports at install (``python -m rrmon.pose.export``); on a machine where that
-    has not run, the first session pays the export here (some seconds, once: the file is
-    cached in the user's cache folder, and a second xdist worker waits for the first).
-    """
+    """The default pose model's ONNX file (shipped in rrmon: ``rrmon.pose.weights``)."""
     from rrmon.pose.export import ensure_onnx
 
     return ensure_onnx(None)

@@ -126,10 +126,10 @@ def test_evaluate_out_holding_a_listed_belt_file_is_refused(
 def test_simulate_out_naming_the_person_photo_is_refused(
     tmp_path: Path, monkeypatch, capsys
 ) -> None:
-    from ultralytics.utils import ASSETS
+    from rrmon.simulate.person import PHOTOS
 
     photo = tmp_path / "me.json"  # the truth sidecar of OUT me.mp4
-    photo.write_bytes((ASSETS / "bus.jpg").read_bytes())
+    photo.write_bytes((PHOTOS / "bus.jpg").read_bytes())
     hard = tmp_path / "hard.mp4"
     os.link(photo, hard)
     for out in ("me.mp4", str(hard)):
@@ -139,7 +139,7 @@ def test_simulate_out_naming_the_person_photo_is_refused(
         )  # fmt: skip
         assert code == USAGE, err
         _one_error(err, "would overwrite the input")
-    assert photo.read_bytes() == (ASSETS / "bus.jpg").read_bytes()
+    assert photo.read_bytes() == (PHOTOS / "bus.jpg").read_bytes()
 
 
 def test_telemetry_plot_onto_its_csv_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:

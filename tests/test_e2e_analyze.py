@@ -55,7 +55,7 @@ def test_steady_breathing_rate_within_one_bpm(steady_video, tmp_path):
     assert report["status"] == "ok"
     assert abs(report["rr_bpm"] - truth["truth"]["expected_rr_bpm"]) <= 1.0
     assert report["windows"] and all(w.keys() >= WINDOW_KEYS for w in report["windows"])
-    assert report["pose"]["model"] == "yolo11n-pose.pt"
+    assert report["pose"]["model"] == "yolo11n-pose.onnx"
     for name in ("windows.csv", "signals.png", "roi.png"):
         assert (out / name).stat().st_size > 0
     assert "RR:" in proc.stdout and "report.json" in proc.stdout

@@ -92,7 +92,7 @@ def test_local_workers_with_broken_rows_then_cached_rerun(
         assert r["state"] == "analysed" and r["status"] in STATUSES
         assert r["reference_source"] == "sidecar"
         assert float(r["reference_rr_bpm"]) == pytest.approx(15.0, abs=0.5)
-        assert r["site"] == "lab" and r["pose.model"] == "yolo11n-pose.pt"
+        assert r["site"] == "lab" and r["pose.model"] == "yolo11n-pose.onnx"
     rgb = by_line["2"]
     assert rgb["status"] == "ok" and abs(float(rgb["rr_bpm"]) - 15.0) < 1.5
     assert "no such file" in by_line["6"]["error"]

@@ -170,13 +170,14 @@ OVERLAY_COLOURS = ((255, 255, 0), (0, 255, 0))  # grid blocks and ROI, drawn aft
 
 @pytest.fixture(scope="module")
 def zidane(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, np.ndarray]:
-    """35 lossless frames of ultralytics' bundled ``zidane.jpg`` (two people, two faces)."""
+    """35 lossless frames of the bundled ``zidane.jpg`` (two people, two faces)."""
     from fractions import Fraction
 
     import av
-    from ultralytics.utils import ASSETS
 
-    img = cv2.cvtColor(cv2.imread(str(ASSETS / "zidane.jpg")), cv2.COLOR_BGR2RGB)
+    from rrmon.simulate.person import PHOTOS
+
+    img = cv2.cvtColor(cv2.imread(str(PHOTOS / "zidane.jpg")), cv2.COLOR_BGR2RGB)
     img = cv2.resize(img, ZIDANE_SIZE, interpolation=cv2.INTER_AREA)
     path = tmp_path_factory.mktemp("zidane") / "zidane.mp4"
     with av.open(str(path), "w") as out:

@@ -14,6 +14,7 @@ finished so far already cached.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import os
 import socket
@@ -112,11 +113,13 @@ def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
 def _init_worker(threads: int) -> None:
     """Share the machine's cores between workers; leave Ctrl-C to the parent."""
     import cv2
-    import torch
 
     leave_stop_to_parent()
-    torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
+    if importlib.util.find_spec("torch") is not None:  # the gpu extra's ultralytics path
+        import torch
+
+        torch.set_num_threads(threads)
 
 
 def mp_context() -> multiprocessing.context.BaseContext:

@@ -3,10 +3,11 @@
 ``load_pose`` is the one place that decides which backend serves a configuration
 (``choose_backend``):
 
-* an ``.onnx`` file → ``OnnxPose`` (ONNX Runtime; its CUDA provider for ``--device cuda``);
-* ``.pt`` weights on the CPU (the bundled ``yolo11n-pose.pt`` included) → their ONNX
-  export (``rrmon.pose.export``, made once and cached) in ``OnnxPose``: the analysing
-  process never imports torch;
+* an ``.onnx`` file (the default on the CPU, ``rrmon.pose.weights.SHIPPED_ONNX``) →
+  ``OnnxPose`` (ONNX Runtime; its CUDA provider for ``--device cuda``);
+* ``.pt`` weights on the CPU → their ONNX export (``rrmon.pose.export``, made once and
+  cached; needs the ``gpu`` extra) in ``OnnxPose``: the analysing process never
+  imports torch;
 * anything else (a TensorRT ``.engine``, ``.pt`` on ``cuda``/``mps``, other formats) →
   ``UltralyticsPose`` (ultralytics and torch).
 """
@@ -31,7 +32,7 @@ EXIT_WAIT_S = 120.0  # at exit, the longest a load still running is waited for
 
 def choose_backend(model: str | None, device: str) -> str:
     """``"onnx"`` or ``"ultralytics"`` for these weights on this device (module docstring)."""
-    suffix = Path(resolve_weights(model)).suffix.lower()
+    suffix = Path(resolve_weights(model, device)).suffix.lower()
     if suffix == ".onnx":
         return "onnx"
     if suffix == ".pt" and device == "cpu":
@@ -41,7 +42,7 @@ def choose_backend(model: str | None, device: str) -> str:
 
 @lru_cache(maxsize=4)
 def _cached(model: str | None, device: str, imgsz: int, conf: float) -> PoseEstimator:
-    weights = resolve_weights(model)
+    weights = resolve_weights(model, device)
     if choose_backend(model, device) == "ultralytics":
         from rrmon.pose.ultralytics_backend import UltralyticsPose
 
@@ -76,7 +77,7 @@ class WarmingPose:
     """
 
     def __init__(self, cfg: PoseConfig) -> None:
-        self.name = Path(resolve_weights(cfg.model)).name  # errors a user can fix
+        self.name = Path(resolve_weights(cfg.model, cfg.device)).name  # errors a user can fix
         self._pose: PoseEstimator | None = None
         self._error: BaseException | None = None
         self._thread = start_worker(self._load, cfg, name="rrmon-pose-warm-up")

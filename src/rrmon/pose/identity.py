@@ -1,20 +1,23 @@
-"""Who is who across re-detections: ultralytics' ByteTrack, run at the re-detection rate.
+"""Who is who across re-detections: ByteTrack, run at the re-detection rate.
 
 With ``--people all`` every person gets an identity that persists while they stay in
 view, move a little, or are missed for a few detections (issue 14). The association is
-ultralytics' ByteTrack (Kalman-predicted boxes matched by IoU, low-confidence detections
-kept for a second pass), not a hand-written tracker; each pose pass is one tracker
-update. At the re-detection rate (a pass every few seconds) its motion model cannot
-carry a person who leaves the view for a while: their lost track's prediction drifts
-off, and they come back under a new track. So a new track that appears where an
-identity not in view was last seen (IoU ≥ ``REFIND_IOU``) takes that identity back; a
-casualty does not walk far. Importing ultralytics brings torch with it, so this module
-is loaded only when several people are tracked.
+ByteTrack (Zhang et al., ECCV 2022: Kalman-predicted boxes matched by IoU, low-confidence
+detections kept for a second pass) as ``supervision`` 0.30 ports it from the authors'
+code, step for step as ultralytics' ``BYTETracker`` does (which needs torch), not a
+hand-written tracker; each pose pass is one tracker update. (supervision deprecates its
+port in favour of the ``trackers`` package, whose ``ByteTrackTracker`` is a different,
+SORT-style re-implementation that also pulls the GUI build of OpenCV; the pin is
+``supervision<0.31``.) At the re-detection rate (a pass every few seconds) its motion
+model cannot carry a person who leaves the view for a while: their lost track's
+prediction drifts off, and they come back under a new track. So a new track that
+appears where an identity not in view was last seen (IoU ≥ ``REFIND_IOU``) takes that
+identity back; a casualty does not walk far.
 """
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+import warnings
 
 import numpy as np
 
@@ -24,37 +27,27 @@ from rrmon.pose.types import Person
 
 TRACK_BUFFER = 30  # tracker updates a lost person's identity is kept for re-finding
 REFIND_IOU = 0.3  # a new track this close to where an absent identity was is that person
-
-
-class _Detections:
-    """The ``Boxes``-like view ByteTrack reads: ``conf``, ``cls``, ``xywh``, masks."""
-
-    def __init__(self, xywh: np.ndarray, conf: np.ndarray) -> None:
-        self.xywh, self.conf = xywh, conf
-        self.cls = np.zeros(len(conf))
-
-    def __len__(self) -> int:
-        return len(self.conf)
-
-    def __getitem__(self, mask: np.ndarray) -> _Detections:
-        return _Detections(self.xywh[mask], self.conf[mask])
+MATCH_THRESH = 0.8  # ByteTrack's first-association cost limit (1 - IoU, score-fused)
 
 
 class Identities:
     """Track identities (1, 2, …) for the people of successive pose passes."""
 
     def __init__(self, cfg: PoseConfig) -> None:
-        from ultralytics.trackers.byte_tracker import BYTETracker
+        with warnings.catch_warnings():  # supervision's deprecation notice (module docstring)
+            warnings.simplefilter("ignore")
+            from supervision import ByteTrack, Detections
 
-        args = SimpleNamespace(
-            track_high_thresh=cfg.min_person_conf,
-            track_low_thresh=0.1,
-            new_track_thresh=cfg.min_person_conf,
-            track_buffer=TRACK_BUFFER,
-            match_thresh=0.8,
-            fuse_score=True,
-        )
-        self._tracker = BYTETracker(args)
+            self._tracker = ByteTrack(
+                track_activation_threshold=cfg.min_person_conf,
+                lost_track_buffer=TRACK_BUFFER,
+                minimum_matching_threshold=MATCH_THRESH,
+                frame_rate=30,  # lost_track_buffer counts updates, as at 30 fps
+            )
+        # a new track starts at the person threshold, as ultralytics' new_track_thresh
+        # (supervision's default adds 0.1 to it)
+        self._tracker.det_thresh = cfg.min_person_conf
+        self._detections = Detections
         self._identity: dict[int, int] = {}  # ByteTrack's track id → the person's identity
         self._last_box: dict[int, tuple[float, ...]] = {}  # identity → where last seen
         self._next = 1
@@ -78,18 +71,18 @@ class Identities:
         A person seen for the first time after the first pass is confirmed by the next
         pass that sees them again (ByteTrack's rule against one-off false detections).
         """
-        if not people:
-            self._tracker.update(_Detections(np.zeros((0, 4)), np.zeros(0)))
-            return []
-        boxes = np.array([p.box for p in people], dtype=np.float64)
-        xywh = np.c_[(boxes[:, :2] + boxes[:, 2:]) / 2, boxes[:, 2:] - boxes[:, :2]]
-        out = self._tracker.update(_Detections(xywh, np.array([p.score for p in people])))
+        boxes = np.array([p.box for p in people], dtype=np.float64).reshape(-1, 4)
+        scores = np.array([p.score for p in people], dtype=np.float64)
+        out = self._tracker.update_with_detections(
+            self._detections(xyxy=boxes, confidence=scores, data={"index": np.arange(len(people))})
+        )
         ids: list[int | None] = [None] * len(people)
-        known = [row for row in out if int(row[4]) in self._identity]
-        present = {self._identity[int(row[4])] for row in known}
-        for row in sorted(out, key=lambda r: int(r[4]) not in self._identity):
-            i = int(row[7])
-            ids[i] = self._identify(int(row[4]), people[i].box, present)
+        if not len(out):
+            return ids
+        tracked = [(int(t), int(i)) for t, i in zip(out.tracker_id, out.data["index"], strict=True)]
+        present = {self._identity[t] for t, _ in tracked if t in self._identity}
+        for track, i in sorted(tracked, key=lambda ti: ti[0] not in self._identity):
+            ids[i] = self._identify(track, people[i].box, present)
             present.add(ids[i])
             self._last_box[ids[i]] = people[i].box
         return ids

@@ -21,6 +21,7 @@ compares them.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,6 +142,10 @@ class OnnxPose:
         self.runtime = runtime or default_runtime()
         if self.runtime not in RUNTIMES:
             raise ValueError(f"runtime {self.runtime!r}: one of {RUNTIMES}")
+        if not re.fullmatch(r"cpu|cuda(:\d+)?", device):
+            raise PoseModelError(
+                f"--device {device}: an ONNX pose model runs on cpu or cuda[:N] (ONNX Runtime)"
+            )
         self.device = device
         self._imgsz = imgsz
         self._conf = min_conf
@@ -169,7 +174,8 @@ class OnnxPose:
             if "CUDAExecutionProvider" not in ort.get_available_providers():
                 raise PoseModelError(
                     f"--device {self.device} with an ONNX model needs onnxruntime-gpu "
-                    "(no CUDA provider here); give .pt weights to run through ultralytics"
+                    "(no CUDA provider here), or .pt weights in ultralytics on torch (the gpu "
+                    "extra: pip install 'rrmon[gpu]'); on this computer, --device cpu"
                 )
             index = self.device.partition(":")[2] or "0"
             providers.insert(0, ("CUDAExecutionProvider", {"device_id": int(index)}))

@@ -24,9 +24,16 @@ class UltralyticsPose:
     ) -> None:
         os.environ.setdefault("YOLO_OFFLINE", "1")
         os.environ.setdefault("YOLO_VERBOSE", "False")
-        from ultralytics import YOLO
+        try:
+            from ultralytics import YOLO
+        except ImportError:
+            raise PoseModelError(
+                f"the pose model '{model or 'yolo11n-pose.pt'}' on --device {device} runs in "
+                "ultralytics on torch, which this install does not have: install the gpu "
+                "extra (make demo GPU=1, or pip install 'rrmon[gpu]'), or give an .onnx file"
+            ) from None
 
-        weights = resolve_weights(model)
+        weights = resolve_weights(model, device)
         if device.startswith("cuda"):
             import torch
 

@@ -23,7 +23,7 @@ each split draws from its own subjects, rooms and garments, so no subject, room 
 garment of one split appears in the other: thresholds are chosen on ``tune``, and
 ``heldout`` measures what they do on a scene they were not chosen on.
 
-Person photographs searched for in the environment: ``ultralytics/assets`` (bus.jpg:
+Person photographs (``rrmon/simulate/photos``, ultralytics' two sample images; bus.jpg:
 two full-length people usable, two cut by the frame edge or seen side-on with
 shoulders and hips under 0.3 confidence; zidane.jpg: two people cut at the hips), and
 matplotlib's ``grace_hopper.jpg`` (a portrait without hips, which the simulator
