@@ -208,6 +208,30 @@ def test_an_empty_room_with_a_one_off_rotated_detection_is_no_person(found) -> N
     assert report["failure_stage"] == "pose_detection"
 
 
+class UprightOnce(Nobody):
+    """Finds ``found`` in the first upright view it is shown, then nobody (a thermal
+    subject the detector sees only now and then)."""
+
+    def __init__(self, found) -> None:
+        super().__init__()
+        self.found, self.upright = found, 0
+
+    def detect(self, rgb: np.ndarray) -> list:
+        super().detect(rgb)
+        if rgb.shape[0] > rgb.shape[1]:
+            return []  # a turned view
+        self.upright += 1
+        return [self.found] if self.upright == 1 else []
+
+
+def test_a_person_seen_once_in_the_upright_view_is_not_called_no_person() -> None:
+    pose = UprightOnce(person(100, 180, 120, 260))
+    report, engine = analyse(scene("still", duration_s=35.0), pose)
+    assert pose.upright > 1  # looked again, and found nobody
+    assert engine.tracker.subject.counted
+    assert report["status"] != "no_person" and report["rr_bpm"] is None
+
+
 def test_a_lying_subject_seen_at_every_detection_is_a_person() -> None:
     img = marker_frame((220, 180), (250, 180), (380, 180))  # lying, head to the left
     frames = [ArrayFrame(t, img) for t in np.arange(0, 25, 0.5)]

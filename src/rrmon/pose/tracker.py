@@ -23,8 +23,13 @@ the paper the ``Tracker`` runs pose again every ``pose.redetect_s`` seconds:
   enlarged crop around the map's box, and a keypoint ROI replaces the map's as soon as
   one is found.
 
-A detection counts as a person only when it persists (issue 31, item 5: an empty room
-must be ``no_person``): a pose model's false positives are one-off, a casualty is still.
+A detection by an extra pass (the frame turned, or cropped and enlarged: views the model
+was not trained on) counts as a person only when it persists (issue 31, item 5: an empty
+room must be ``no_person``, and its phantom came from the rotated passes): a pose model's
+false positives there are one-off, a casualty is still. A detection in the upright view
+counts at once, as it always did: a person found once in the upright frame and then lost
+(a thermal subject the detector sees only now and then) is not called ``no_person``,
+the claim that nobody is there, but stays a person without a reliable signal.
 This is the tentative-track rule of multi-object trackers (SORT, Bewley et al. 2016,
 ``min_hits``; DeepSORT, Wojke et al. 2017, ``n_init``; ByteTrack, Zhang et al. 2022,
 whose new tracks are activated by the next frame that matches them), at the
@@ -34,8 +39,8 @@ not collapse to a point) is tracked at once, so a real subject loses no samples,
 counts as a person (``Subject.confirmed``, ``Subject.counted``) only once another
 detection within ``PERSIST_S`` seconds has found a person at the same place (boxes
 overlapping by IoU ≥ ``PERSIST_IOU``, the re-finding rule of ``rrmon.pose.identity``).
-Likewise a person whose keypoints give no chest ROI is reported as a keypoint failure
-only when seen twice. An unconfirmed subject without a rate is ``no_person``. With
+Likewise a person those passes find whose keypoints give no chest ROI is reported as a
+keypoint failure only when seen twice. An unconfirmed subject without a rate is ``no_person``. With
 ``pose.redetect_s`` 0 (never look again) there is nothing to persist over: the first
 detection counts.
 
@@ -65,7 +70,7 @@ from rrmon.motion.map import (
     motion_grid,
     motion_map,
 )
-from rrmon.pose.passes import PassOutcome, chain, find_subject
+from rrmon.pose.passes import UPRIGHT, PassOutcome, chain, find_subject
 from rrmon.pose.roi import ChestRoi, RoiFailure, box_iou, chest_roi
 from rrmon.pose.subject import MOTION_MAP, Subject
 from rrmon.pose.types import Person, PoseEstimator
@@ -265,7 +270,7 @@ class Tracker:
                 rec.failure = RoiFailure("pose_detection", "no person detected")
             return
         subject.misses = []
-        persists = self._persists(person, t)
+        persists = self._persists(person, t) or outcome.pass_name == UPRIGHT
         if isinstance(roi, RoiFailure):
             if subject.roi is None and persists:  # a one-off box is nobody's keypoints
                 rec.failure = roi
