@@ -42,6 +42,7 @@ STAGES = (
     "rrmon.pulse.track",
     "rrmon.pulse.window",
     "rrmon.simulate.pulse",
+    "rrmon.evaluate.metrics",
 )
 
 

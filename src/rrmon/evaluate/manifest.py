@@ -6,8 +6,10 @@ B = vision60, C = husky), ``distance_m``, ``pose`` (standing | seated | lying; s
 and lie are accepted), ``environment``, ``subject``, and optionally ``reference_rr_bpm``,
 ``reference_signal`` (a CSV respiration waveform with a time column, e.g. from a belt) and
 ``protocol`` (``paper`` = normal 0–30 s, hold 30–50 s, deep 50–70 s), ``holds`` (known
-breath-holds, ``30-50;90-110`` in seconds: scored by the apnea table). Every other column
-is kept in ``Session.extra`` so tables can group on it.
+breath-holds, ``30-50;90-110`` in seconds: scored by the apnea table),
+``reference_hr_bpm`` (the session's true heart rate, e.g. a pulse oximeter's mean: scored
+by the heart-rate table). Every other column is kept in ``Session.extra`` so tables can
+group on it.
 
 A YAML manifest is a list of mappings, or a mapping whose ``sessions`` key holds that
 list. Bad rows are returned as ``RowProblem`` with their line number; the rest still run.
@@ -57,6 +59,7 @@ class Session(BaseModel):
     reference_signal: Path | None = None
     protocol: Literal["paper"] | None = None
     holds: tuple[tuple[float, float], ...] = ()
+    reference_hr_bpm: float | None = Field(default=None, gt=0.0, le=300.0)  # > 300: a typo
     extra: dict[str, str] = Field(default_factory=dict)
 
     @field_validator("holds", mode="before")

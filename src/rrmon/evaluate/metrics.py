@@ -1,9 +1,13 @@
-"""Agreement between estimated and reference respiratory rates.
+"""Agreement between estimated and reference rates (respiratory and heart rate).
 
 MAE, RMSE, Pearson r and the Bland–Altman bias with 95 % limits of agreement
 (bias ± 1.96·SD of the differences), the metrics the rPPG literature reports by default.
 The paper itself validates against its breathing protocol only (§IV); these are for
 studies with a reference (belt, simulator truth or a manifest value).
+
+``dtc_score``: the DARPA Triage Challenge's scoring of a heart rate, +1 for a reported
+rate within ``DTC_TOLERANCE_BPM`` (5 BPM) of the truth, −1 for one outside, 0 for one
+left out (``rrmon.pulse.aggregate``).
 """
 
 from __future__ import annotations
@@ -12,6 +16,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.stats import pearsonr
+
+from rrmon.pulse.aggregate import DTC_TOLERANCE_BPM
 
 LOA_Z = 1.96  # two-sided 95 % limits of agreement
 
@@ -61,3 +67,38 @@ def agreement(estimate: np.ndarray, reference: np.ndarray) -> Agreement:
         loa_low=None if sd is None else bias - LOA_Z * sd,
         loa_high=None if sd is None else bias + LOA_Z * sd,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class DtcScore:
+    """DTC scoring of ``n`` sessions with a reference: ``reported`` gave a rate, ``within``
+    of them lay within the tolerance."""
+
+    n: int
+    reported: int
+    within: int
+
+    @property
+    def points(self) -> int:
+        """+1 per rate within the tolerance, −1 per rate outside, 0 per omission."""
+        return self.within - (self.reported - self.within)
+
+
+def dtc_score(
+    estimate: np.ndarray, reference: np.ndarray, tolerance_bpm: float = DTC_TOLERANCE_BPM
+) -> DtcScore:
+    """DTC points of paired rates (BPM, shape (n,)); a missing (NaN) estimate is an
+    omission, a pair without a reference is not scored. Within: ``|e − r| ≤ tolerance``.
+
+    Examples
+    --------
+    >>> s = dtc_score(np.array([72.0, 90.0, np.nan]), np.array([70.0, 70.0, 70.0]))
+    >>> s.n, s.reported, s.within, s.points
+    (3, 2, 1, 0)
+    """
+    est = np.asarray(estimate, dtype=float)
+    ref = np.asarray(reference, dtype=float)
+    scored = np.isfinite(ref)
+    est, ref = est[scored], ref[scored]
+    within = np.abs(est - ref) <= tolerance_bpm  # an omission (NaN) is never within
+    return DtcScore(int(ref.size), int(np.isfinite(est).sum()), int(within.sum()))

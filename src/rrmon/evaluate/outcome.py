@@ -1,4 +1,5 @@
-"""One evaluated session: the manifest row, what is known of its breathing, its report.
+"""One evaluated session: the manifest row, what is known of its breathing and heart rate,
+its report.
 
 ``Outcome`` is what the tables, the figures and ``sessions.csv``/``windows.csv`` read;
 nothing downstream looks at caches, workers or files.
@@ -15,6 +16,7 @@ import numpy as np
 from rrmon.breathing.window import WINDOW_FIELDS, WindowResult
 from rrmon.evaluate.manifest import Session
 from rrmon.evaluate.reference import Truth
+from rrmon.pulse.aggregate import RECENT_S
 
 PLATFORM_LETTER = {"spot": "A", "vision60": "B", "husky": "C"}
 """Paper Table "Heterogeneous Platform and Sensor Configuration"."""
@@ -66,9 +68,11 @@ class Outcome:
     traces: list[list[list[float]]] = field(default_factory=list)
     windows: list[WindowView] = field(default_factory=list)
     reference_rr_bpm: float | None = None
+    reference_hr_bpm: float | None = None
 
     def __post_init__(self) -> None:
         self.reference_rr_bpm = self.truth.rr_bpm
+        self.reference_hr_bpm = self.truth.hr_bpm
         if self.report is None:
             return
         ws = self.report.get("windows", [])
@@ -98,6 +102,21 @@ class Outcome:
         """A report field (None when the session failed)."""
         return None if self.report is None else self.report.get(key)
 
+    def measured_hr(self, key: str) -> float | None:
+        """The report's heart rate ``key`` (``hr_bpm`` or ``hr_10s_bpm``) where its
+        ``hr_status`` is ``ok``, else None: what a casualty report carries
+        (``rrmon.triage.casualty``: a heart rate only where it was measured)."""
+        return self.get(key) if self.get("hr_status") == "ok" else None
+
+    @property
+    def reference_hr_10s_bpm(self) -> float | None:
+        """True heart rate over the ``RECENT_S`` before the report's ``hr_end_s`` (what
+        ``hr_10s_bpm`` is scored on); the session's where the report has no such time."""
+        end = self.get("hr_end_s")
+        if self.reference_hr_bpm is None or end is None:
+            return self.reference_hr_bpm
+        return self.truth.hr_over(end - RECENT_S, end)
+
     def group(self, keys: tuple[str, ...]) -> str:
         """Row label for grouping, e.g. ``RGB / A`` for modality and platform."""
         parts = []
@@ -124,7 +143,9 @@ class Outcome:
         return out
 
     def row(self) -> dict[str, Any]:
-        """The ``sessions.csv`` row: manifest columns, outcome, every report field flattened."""
+        """The ``sessions.csv`` row: manifest columns, outcome, references (breathing and
+        heart rate), every report field flattened (``hr_bpm``, ``hr_10s_bpm``,
+        ``hr_status``, ``hr_reason``… where the analysis measured heart rate)."""
         s = self.session
         row: dict[str, Any] = {"session": self.sid, "line": s.line}
         for k in _MANIFEST_COLUMNS:
@@ -138,6 +159,9 @@ class Outcome:
             key=self.key,
             reference_rr_bpm=self.reference_rr_bpm,
             reference_source=self.truth.source if self.reference_rr_bpm is not None else "",
+            reference_hr_bpm=self.reference_hr_bpm,
+            reference_hr_10s_bpm=self.reference_hr_10s_bpm,
+            reference_hr_source=self.truth.hr_source,
         )
         if self.report is not None:
             rep = {k: v for k, v in self.report.items() if k != "windows"}

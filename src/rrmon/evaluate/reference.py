@@ -10,6 +10,11 @@ Three sources, in order of preference for the session's reference rate:
    and the per-second ``rate_bpm`` and ``phase``), picked up automatically; for a scene
    with several people also each person's box, rate and breath-holds (``people``).
 
+The heart-rate reference: ``reference_hr_bpm`` in the manifest, else the sidecar's
+``pulse`` (``mean_hr_bpm`` and the beat onsets ``beats_s``, ``rrmon.simulate.pulse``).
+The true rate over a stretch (the 10 s a DARPA Triage Challenge report is scored on) is
+the beats in it (``rrmon.simulate.pulse.mean_beat_rate``), else the session's reference.
+
 Phases come from the sidecar's per-second truth, else from ``protocol: paper`` (normal
 0–30 s, hold 30–50 s, deep 50–70 s, paper §IV). A window belongs to a phase when more
 than half of it lies in that phase.
@@ -29,6 +34,7 @@ from rrmon.config import SignalConfig
 from rrmon.errors import InputError
 from rrmon.evaluate.manifest import Session
 from rrmon.simulate.breathing import PROTOCOL
+from rrmon.simulate.pulse import mean_beat_rate
 
 Interval = tuple[str, float, float]
 HOLD = "hold"
@@ -51,7 +57,8 @@ class PersonTruth:
 
 @dataclass(frozen=True)
 class Truth:
-    """What is known about a session's breathing, from whichever source gave it."""
+    """What is known about a session's breathing and heart rate, from whichever source
+    gave it."""
 
     rr_bpm: float | None = None
     source: str = ""
@@ -59,6 +66,17 @@ class Truth:
     second_rates: np.ndarray | None = None  # true rate of each second [s, s+1), BPM
     signal: tuple[np.ndarray, np.ndarray] | None = None  # belt waveform (t in s, value)
     people: tuple[PersonTruth, ...] = ()  # every person of a crowd scene
+    hr_bpm: float | None = None  # the session's true heart rate, BPM
+    hr_source: str = ""  # "manifest" or "sidecar" where hr_bpm is known
+    hr_beats: np.ndarray | None = None  # the simulator's beat onsets, s
+
+    def hr_over(self, start: float, end: float) -> float | None:
+        """True heart rate (BPM) over ``[start, end]``: the simulated beats in it, else
+        the session's reference."""
+        if self.hr_beats is None:
+            return self.hr_bpm
+        rate = mean_beat_rate(self.hr_beats, start, end)
+        return rate if np.isfinite(rate) else None
 
     def window_phase(self, start: float, end: float) -> str | None:
         """The phase covering more than half of ``[start, end]``, or None."""
@@ -157,10 +175,13 @@ def read_sidecar(path: Path) -> Truth:
     if not isinstance(data, dict) or data.get("generator") != SIMULATOR:
         return Truth()
     truth = data.get("truth") or {}
+    pulse = data.get("pulse") or {}  # only where the video has a pulse rendered
     try:
         rates = np.asarray(truth.get("rate_bpm", []), dtype=float)
         expected = truth.get("expected_rr_bpm")
         expected = float(expected) if expected else None
+        hr = float(pulse["mean_hr_bpm"]) if pulse.get("mean_hr_bpm") else None
+        beats = np.asarray(pulse.get("beats_s", []), dtype=float)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: malformed simulator truth ({exc})") from None
     return Truth(
@@ -169,6 +190,9 @@ def read_sidecar(path: Path) -> Truth:
         phases=_phase_intervals([str(p) for p in truth.get("phase", [])]),
         second_rates=rates if rates.size else None,
         people=_people(path, data.get("people") or []),
+        hr_bpm=hr,
+        hr_source="sidecar" if hr is not None else "",
+        hr_beats=beats if beats.size >= 2 else None,
     )
 
 
@@ -199,7 +223,7 @@ def _people(path: Path, people: list) -> tuple[PersonTruth, ...]:
 
 
 def load_truth(session: Session) -> Truth:
-    """Everything known about a session's breathing (see the module docstring)."""
+    """Everything known about a session's breathing and heart rate (the module docstring)."""
     side = sidecar_path(session.path)
     truth = read_sidecar(side) if side else Truth()
     phases = truth.phases or (PROTOCOL if session.protocol == "paper" else ())
@@ -214,6 +238,10 @@ def load_truth(session: Session) -> Truth:
         rr, source = None, "reference_signal"  # filled in from the windows
     else:
         rr, source = truth.rr_bpm, truth.source
+    if session.reference_hr_bpm is not None:
+        hr, hr_source = session.reference_hr_bpm, "manifest"
+    else:
+        hr, hr_source = truth.hr_bpm, truth.hr_source
     return Truth(
         rr,
         source if rr is not None or signal else "",
@@ -221,4 +249,7 @@ def load_truth(session: Session) -> Truth:
         None if signal else truth.second_rates,
         signal,
         truth.people,
+        hr,
+        hr_source,
+        truth.hr_beats,
     )

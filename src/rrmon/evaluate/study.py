@@ -39,6 +39,7 @@ TABLE_NAMES = (
     "table5_reference",
     "table6_apnea",
     "table7_people",
+    "table8_heart_rate",
 )
 RESULT_FILES = (
     "sessions.csv",

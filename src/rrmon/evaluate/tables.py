@@ -15,6 +15,9 @@
    false events per hour (beyond the paper; ``rrmon.breathing.presence``).
 7. Every person of a scene with several people (``--people all``) against their own
    simulated truth: rate, error, verdict, events and START hint (beyond the paper).
+8. Heart rate against its reference, where one is known: coverage, MAE, RMSE, share
+   within 5 BPM and the DARPA Triage Challenge's points, for the session's ``hr_bpm`` and
+   the ``hr_10s_bpm`` a casualty report carries (beyond the paper).
 
 A session "works" when its report status is ``ok`` (at least one accepted window); a
 pose works in a cell when at least half of its sessions there work.
@@ -30,11 +33,12 @@ from pathlib import Path
 
 from rrmon.config import Modality
 from rrmon.evaluate.manifest import POSES
-from rrmon.evaluate.metrics import agreement
+from rrmon.evaluate.metrics import agreement, dtc_score
 from rrmon.evaluate.outcome import MODALITY_LABEL, PLATFORM_LETTER, Outcome
 from rrmon.evaluate.reference import PersonTruth
 from rrmon.outputs.atomic import atomic_write_text, write_csv
 from rrmon.pose.roi import box_iou
+from rrmon.pulse.aggregate import DTC_TOLERANCE_BPM
 
 WORKS, WORKS_BUT_LYING, FAILS, EMPTY = "✓", "•", "×", "–"
 FAILURE_TEXT = {
@@ -479,8 +483,72 @@ def per_person(outcomes: Sequence[Outcome]) -> Table:
     )
 
 
+def _hr_pairs(o: Outcome) -> dict[str, tuple[float | None, float | None]]:
+    """Table 8's levels: the reported heart rate (None when not measured) and its truth."""
+    return {
+        "session": (o.measured_hr("hr_bpm"), o.reference_hr_bpm),
+        "10 s": (o.measured_hr("hr_10s_bpm"), o.reference_hr_10s_bpm),
+    }
+
+
+def heart_rate(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> Table:
+    """Table 8: heart rate against the reference, per group and overall (beyond the paper).
+
+    Coverage: sessions whose ``hr_status`` is ``ok`` (``Outcome.measured_hr``); MAE, RMSE
+    (``agreement``) and the share within ``DTC_TOLERANCE_BPM`` are of those; DTC points
+    (``dtc_score``): +1 within, −1 outside, 0 for a session without a heart rate. The
+    session level scores ``hr_bpm`` against the session's true rate, the 10 s level
+    ``hr_10s_bpm`` against the true rate of the 10 s before the report's ``hr_end_s``.
+    """
+    with_ref = [o for o in outcomes if o.analysed and o.reference_hr_bpm is not None]
+    groups = dict(_grouped(with_ref, lambda o: o.group(group_by)))
+    groups["Overall"] = list(with_ref)
+    rows = []
+    for label, group in groups.items():
+        by_level = [_hr_pairs(o) for o in group]
+        for level in ("session", "10 s"):
+            pr = [p[level] for p in by_level]
+            est = [float("nan") if e is None else e for e, _ in pr]
+            ref = [float("nan") if r is None else r for _, r in pr]
+            a, score = agreement(est, ref), dtc_score(est, ref)
+            rows.append(
+                (
+                    label,
+                    level,
+                    str(score.n),
+                    str(score.reported),
+                    _pct(score.reported, score.n),
+                    _fmt(a.mae, 2),
+                    _fmt(a.rmse, 2),
+                    _pct(score.within, score.reported),
+                    str(score.points),
+                )
+            )
+    return Table(
+        "table8_heart_rate",
+        "Table 8. Heart rate against the reference (BPM; beyond the paper)",
+        (
+            "Group",
+            "Level",
+            "Sessions",
+            "HR reported",
+            "Coverage %",
+            "MAE",
+            "RMSE",
+            f"Within {DTC_TOLERANCE_BPM:g} BPM %",
+            "DTC points",
+        ),
+        tuple(rows),
+        note="Coverage: sessions with hr_status ok; MAE, RMSE and within are of those. "
+        "Session: hr_bpm vs the session's true rate; 10 s: hr_10s_bpm vs the true rate of "
+        "the 10 s before hr_end_s. DTC points (DARPA Triage Challenge): +1 within "
+        f"{DTC_TOLERANCE_BPM:g} BPM, −1 outside, 0 when no heart rate is reported.",
+    )
+
+
 def all_tables(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> list[Table]:
-    """Tables 1–7; tables 4–7 only where phases, references, holds or people exist."""
+    """Tables 1–8; tables 4–8 only where phases, references, holds, people or heart-rate
+    references exist."""
     tables = [
         dataset_composition(outcomes),
         sqi_validity(outcomes, group_by),
@@ -494,4 +562,6 @@ def all_tables(outcomes: Sequence[Outcome], group_by: tuple[str, ...]) -> list[T
         tables.append(apnea_detection(outcomes, group_by))
     if any(o.truth.people and o.get("people") is not None for o in outcomes if o.analysed):
         tables.append(per_person(outcomes))
+    if any(o.reference_hr_bpm is not None for o in outcomes if o.analysed):
+        tables.append(heart_rate(outcomes, group_by))
     return tables
