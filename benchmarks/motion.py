@@ -184,6 +184,7 @@ def score(case: Case, path: Path, doc: dict, overrides: dict | None = None) -> d
         ),
         "moving": sum(bool(w["camera_moving"]) for w in windows),
         "final": final,
+        "status": report["status"],
         "error": err,
         "truth": truth.rr_bpm,
         "breathes": any(ref is not None for _, ref, _ in rows),

@@ -190,7 +190,7 @@ def test_robot_motion_options_are_checked(tmp_path):
     out = tmp_path / "pan.mp4"
     proc = subprocess.run(
         [sys.executable, "-m", "rrmon", "simulate", str(out), "--resolution", "160x96",
-         "--fps", "10", "--duration", "3", "--robot-motion", "pan"],
+         "--fps", "10", "--duration", "3", "--robot-motion", "pan", "--rolling-shutter", "20"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -198,6 +198,8 @@ def test_robot_motion_options_are_checked(tmp_path):
     assert (
         doc["robot_motion"]["kind"] == "pan" and len(doc["robot_motion"]["frames"]["dx_px"]) == 30
     )
+    assert doc["robot_motion"]["rolling_shutter_ms"] == 20.0
+    assert len(doc["robot_motion"]["frames"]["readout_dx_px"]) == 30
 
 
 def test_standing_robot_shake_on_a_still_camera_is_not_camera_moving(tmp_path):

@@ -10,8 +10,9 @@ list alone sets the number of people.
 ``--robot-motion trot|approach|wheeled|pan|sidestep|none`` moves the camera as the robot
 does (``rrmon.simulate.robot``; ``--approach-to``, ``--approach-start``, ``--robot-speed``
 for an approach; ``--sidestep`` and ``--background-behind`` for a sidestep, whose
-background slides against the subject by parallax); the per-frame truth goes to the
-sidecar's ``robot_motion``.
+background slides against the subject by parallax; ``--gait drawn`` for a trot or a
+wheeled robot's figures drawn from the seed, ``--rolling-shutter MS`` for a CMOS camera's
+row read-out); the per-frame truth goes to the sidecar's ``robot_motion``.
 
 ``--heart-rate BPM`` renders a pulse in everyone's skin (issue 32;
 ``rrmon.simulate.pulse``): the primary subject's at BPM, the others' drawn from the seed
@@ -232,6 +233,12 @@ def simulate_command(
     background_behind: float = typer.Option(
         3.0, help="sidestep: the background's distance behind the subject (m; parallax)"
     ),
+    gait: str = typer.Option(
+        "platform", help="trot/wheeled figures: the platform's, or 'drawn' from --seed"
+    ),
+    rolling_shutter: float = typer.Option(
+        0.0, help="rolling shutter: the frame's row read-out time in ms (0: a global shutter)"
+    ),
     heart_rate: str | None = typer.Option(
         None,
         help="a pulse in the skin: the primary subject's rate in BPM (the others' drawn), "
@@ -280,6 +287,8 @@ def simulate_command(
             robot_speed,
             sidestep_m=sidestep,
             background_m=background_behind,
+            gait=gait.strip().lower(),
+            rolling_shutter_ms=rolling_shutter,
         ),
         heart_rate=_heart_rate(heart_rate),
         variation=None if crf is None else Variation(crf=crf),

@@ -26,6 +26,16 @@ rotation, zoom), applied to the whole rendered frame (``Renderer.render(warp=...
   ``focal · x(t) · (1/d − 1/(d + background_m))`` pixels. The one motion here that the
   scene's motion does not explain at the subject (``CameraPath.subject_dx``).
 
+Every figure above is the platform's (``PLATFORMS``) unless ``gait="drawn"``: then the
+trot's step frequency is drawn from 1.5–3 Hz (the trotting range of medium and large
+quadrupeds and of legged robots, walking to a fast trot) and each amplitude (bob,
+pitch, roll, yaw, jolt, wander, a wheeled robot's vibration) from half to two or three
+times the platform's, the irregularity from 2–12 %, all from the scenario's seed
+(``draw_gait``): a gait nobody tuned to. ``rolling_shutter_ms`` reads the rows of each
+frame out over that time, top to bottom, as a CMOS rolling shutter does (20–33 ms is
+common): the camera's motion during the read-out skews and stretches the frame
+(``CameraPath.readout_dx``, ``readout_dy``), and a footfall's ring wobbles it.
+
 Limits of the model, stated plainly: apart from ``sidestep`` the scene is a plane (no
 parallax between the subject and the background: the whole frame moves as one); in a
 ``sidestep`` every person stands at the subject's distance, and the background is a
@@ -43,13 +53,17 @@ amplitudes are assumptions of plausible order, not measurements of these robots.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from rrmon.errors import UsageError
 
 KINDS = ("none", "trot", "approach", "wheeled", "pan", "sidestep")
+GAITS = ("platform", "drawn")
+MAX_READOUT_MS = 50.0  # a frame read out for longer than this is not a video camera's
+STEP_HZ = (1.5, 3.0)  # drawn trots: walking to a fast trot (module docstring)
+FINE_PER_FRAME = 8  # a rolling shutter's path is sampled this many times a frame
 JOLT_HZ = 12.0  # ring of a footfall jolt through the body and camera mount (assumed)
 JOLT_DECAY_S = 0.04  # its decay time (assumed)
 WANDER_BAND_HZ = (0.1, 0.6)  # heading corrections of the stance controller (assumed)
@@ -77,6 +91,7 @@ class Gait:
     wander_rad: float
     vibration_rad: float
     speed_m_s: float
+    yaw_deg: float = 0.0  # peak yaw per stride (half the step frequency)
 
 
 PLATFORMS: dict[str, Gait] = {
@@ -102,6 +117,8 @@ class RobotMotion:
     pan_period_s: float = 30.0
     sidestep_m: float = 0.3
     background_m: float = 3.0
+    gait: str = "platform"  # or "drawn": a gait drawn from the seed (module docstring)
+    rolling_shutter_ms: float = 0.0  # row read-out time; 0: a global shutter
 
     def validated(self, distance_m: float, platform: str) -> RobotMotion:
         """This motion, checked against the scene; raises ``UsageError``."""
@@ -121,6 +138,13 @@ class RobotMotion:
             raise UsageError(f"--sidestep must be above 0 and at most 2 m, got {self.sidestep_m:g}")
         if self.kind == "sidestep" and not 0.5 <= self.background_m <= 50.0:
             raise UsageError(f"--background-behind must be 0.5–50 m, got {self.background_m:g}")
+        if self.gait not in GAITS:
+            raise UsageError(f"--gait must be one of {', '.join(GAITS)}, got {self.gait!r}")
+        if not 0.0 <= self.rolling_shutter_ms <= MAX_READOUT_MS:
+            raise UsageError(
+                f"--rolling-shutter must be 0–{MAX_READOUT_MS:g} ms, "
+                f"got {self.rolling_shutter_ms:g}"
+            )
         if self.speed_m_s is not None and not 0.05 <= self.speed_m_s <= 3.0:
             raise UsageError(f"--robot-speed must be 0.05–3 m/s, got {self.speed_m_s:g}")
         return self
@@ -134,7 +158,10 @@ class CameraPath:
     image centre that takes the still view to frame *i*'s; ``distance_m`` (n,) the
     subject's distance; ``moving`` (n,) whether the robot walks, drives or turns;
     ``subject_dx`` (n,) the people's own shift in the still view against the scene's
-    motion (parallax, ``sidestep``; None: they move with the scene).
+    motion (parallax, ``sidestep``; None: they move with the scene); ``readout_dx``,
+    ``readout_dy`` (n,) how far a rolling shutter's read-out moved the view between the
+    frame's top row and its bottom one (None: a global shutter); the other figures are
+    then those of the centre row.
     """
 
     dx: np.ndarray
@@ -144,18 +171,31 @@ class CameraPath:
     distance_m: np.ndarray
     moving: np.ndarray
     subject_dx: np.ndarray | None = None
+    readout_dx: np.ndarray | None = None  # rolling shutter: the shift from the top row
+    readout_dy: np.ndarray | None = None  # to the bottom one, px (None: a global shutter)
 
     def to_dict(self) -> dict:
         """The sidecar's per-frame truth (``robot_motion.frames``)."""
         r = lambda a, nd: [round(float(v), nd) for v in a]  # noqa: E731
-        return {
-            "dx_px": r(self.dx, 3),
-            "dy_px": r(self.dy, 3),
-            "rotation_deg": r(self.rotation_deg, 4),
-            "scale": r(self.scale, 5),
-            "distance_m": r(self.distance_m, 3),
-            "moving": [bool(v) for v in self.moving],
-        } | ({} if self.subject_dx is None else {"subject_dx_px": r(self.subject_dx, 3)})
+        return (
+            {
+                "dx_px": r(self.dx, 3),
+                "dy_px": r(self.dy, 3),
+                "rotation_deg": r(self.rotation_deg, 4),
+                "scale": r(self.scale, 5),
+                "distance_m": r(self.distance_m, 3),
+                "moving": [bool(v) for v in self.moving],
+            }
+            | ({} if self.subject_dx is None else {"subject_dx_px": r(self.subject_dx, 3)})
+            | (
+                {}
+                if self.readout_dx is None or self.readout_dy is None
+                else {
+                    "readout_dx_px": r(self.readout_dx, 3),
+                    "readout_dy_px": r(self.readout_dy, 3),
+                }
+            )
+        )
 
 
 def _smooth_noise(times: np.ndarray, band: tuple[float, float], rms: float, rng) -> np.ndarray:
@@ -178,6 +218,7 @@ def _trot(times: np.ndarray, gait: Gait, focal_px: float, distance: np.ndarray, 
     dy += focal_px * math.radians(gait.pitch_deg) * np.sin(phase + 0.5)
     roll = gait.roll_deg * np.sin(0.5 * phase)
     dx = 0.3 * focal_px * gait.bob_m * np.sin(0.5 * phase) / distance
+    dx += focal_px * np.tan(np.radians(gait.yaw_deg) * np.sin(0.5 * phase + 1.2))
     # footfall jolts: each phase wrap (a foot lands) rings the mount
     steps = np.flatnonzero(np.diff(np.floor(phase / (2.0 * math.pi))) > 0) + 1
     jolt = np.zeros(times.size)
@@ -200,6 +241,40 @@ def _gait(times: np.ndarray, gait: Gait, focal_px: float, distance: np.ndarray, 
     return dx, dy, np.zeros(times.size)
 
 
+def draw_gait(base: Gait, seed: int) -> Gait:
+    """A gait drawn from ``seed`` around the platform's ``base`` (module docstring).
+
+    A drawn trot yaws 0.2–1° per stride (the platforms' own figures have no yaw; the
+    order of their roll)."""
+    rng = np.random.default_rng([seed, 123])
+
+    def k(lo: float, hi: float) -> float:
+        return float(rng.uniform(lo, hi))
+
+    if not base.legged:
+        return replace(
+            base, vibration_rad=base.vibration_rad * k(0.5, 2.0),
+            wander_rad=base.wander_rad * k(0.5, 2.0),
+        )  # fmt: skip
+    return replace(
+        base,
+        step_hz=k(*STEP_HZ),
+        bob_m=base.bob_m * k(0.5, 2.0),
+        pitch_deg=base.pitch_deg * k(0.5, 2.0),
+        roll_deg=base.roll_deg * k(0.5, 2.5),
+        yaw_deg=k(0.2, 1.0),
+        jolt_rad=base.jolt_rad * k(0.5, 3.0),
+        irregularity=k(0.02, 0.12),
+        wander_rad=base.wander_rad * k(0.5, 2.0),
+    )
+
+
+def gait_of(motion: RobotMotion, platform: str, seed: int) -> Gait:
+    """The figures ``motion`` moves with on ``platform``: the platform's, or drawn."""
+    base = PLATFORMS[platform]
+    return draw_gait(base, seed) if motion.gait == "drawn" else base
+
+
 def camera_path(
     motion: RobotMotion,
     platform: str,
@@ -208,8 +283,45 @@ def camera_path(
     distance_m: float,
     seed: int,
 ) -> CameraPath:
-    """The camera's motion at ``times`` for ``motion`` on ``platform`` (the truth)."""
-    gait = PLATFORMS[platform]
+    """The camera's motion at ``times`` for ``motion`` on ``platform`` (the truth).
+
+    With a rolling shutter the path is taken ``FINE_PER_FRAME`` times a frame and read
+    at each frame's centre row, its first row and its last (``rolling_shutter_ms``
+    later)."""
+    gait = gait_of(motion, platform, seed)
+    readout = motion.rolling_shutter_ms / 1000.0
+    if readout <= 0.0 or motion.kind == "none" or times.size < 2:
+        return _path(motion, gait, times, focal_px, distance_m, seed)
+    step = float(np.median(np.diff(times))) / FINE_PER_FRAME
+    fine = np.arange(0.0, float(times[-1]) + readout + 2.0 * step, step)
+    p = _path(motion, gait, fine, focal_px, distance_m, seed)
+    mid = times + readout / 2.0
+
+    def at(a: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return np.interp(t, fine, a)
+
+    return CameraPath(
+        at(p.dx, mid),
+        at(p.dy, mid),
+        at(p.rotation_deg, mid),
+        at(p.scale, mid),
+        at(p.distance_m, mid),
+        p.moving[np.searchsorted(fine, mid).clip(0, fine.size - 1)],
+        None if p.subject_dx is None else at(p.subject_dx, mid),
+        readout_dx=at(p.dx, times + readout) - at(p.dx, times),
+        readout_dy=at(p.dy, times + readout) - at(p.dy, times),
+    )
+
+
+def _path(
+    motion: RobotMotion,
+    gait: Gait,
+    times: np.ndarray,
+    focal_px: float,
+    distance_m: float,
+    seed: int,
+) -> CameraPath:
+    """The camera's motion at ``times`` (a global shutter), for ``camera_path``."""
     rng = np.random.default_rng([seed, 122])
     n = times.size
     zeros, ones = np.zeros(n), np.ones(n)

@@ -63,7 +63,7 @@ from rrmon.simulate.person import L_HIP, L_SHOULDER, R_HIP, R_SHOULDER, Subject,
 from rrmon.simulate.physiology import BodyMotion, body_motion
 from rrmon.simulate.pulse import pulse_map, pulses_for, truth_doc, with_heart
 from rrmon.simulate.render import Renderer
-from rrmon.simulate.robot import PLATFORMS, CameraPath, RobotMotion, camera_path
+from rrmon.simulate.robot import CameraPath, RobotMotion, camera_path, gait_of
 from rrmon.simulate.scene import Placement, place
 from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
 from rrmon.simulate.spec import PersonSpec, Scenario
@@ -371,7 +371,7 @@ def _render(
         "render_s": round(elapsed, 3),
     }
     if warps is not None:
-        doc["robot_motion"] = _robot_doc(scenario.robot, camera, path)
+        doc["robot_motion"] = _robot_doc(scenario.robot, camera, path, scenario.seed)
     if pulses is not None:
         doc["pulse"] = me["pulse"]
     return doc
@@ -386,14 +386,20 @@ def _warps(path: CameraPath, zoom: float, width: int, height: int) -> np.ndarray
     a, b = scale * np.cos(th), scale * np.sin(th)
     tx = c[0] + path.dx - a * c[0] + b * c[1]
     ty = c[1] + path.dy - b * c[0] - a * c[1]
-    return np.stack([np.stack([a, -b, tx], 1), np.stack([b, a, ty], 1)], 1)
+    # a rolling shutter: row y was read (y - c) / (height - 1) of a read-out after the
+    # centre row, and the view had moved on by that share of readout_d
+    kx = np.zeros_like(a) if path.readout_dx is None else path.readout_dx / max(height - 1, 1)
+    ky = np.zeros_like(a) if path.readout_dy is None else path.readout_dy / max(height - 1, 1)
+    return np.stack(
+        [np.stack([a, -b + kx, tx - kx * c[1]], 1), np.stack([b, a + ky, ty - ky * c[1]], 1)], 1
+    )
 
 
-def _robot_doc(robot: RobotMotion, camera: Camera, path: CameraPath) -> dict[str, Any]:
+def _robot_doc(robot: RobotMotion, camera: Camera, path: CameraPath, seed: int) -> dict[str, Any]:
     return {
         **asdict(robot),
         "platform": camera.platform,
-        "figures": asdict(PLATFORMS[camera.platform]),
+        "figures": asdict(gait_of(robot, camera.platform, seed)),
         "frames": path.to_dict(),
     }
 
