@@ -49,6 +49,49 @@ def test_usage_errors_exit_2_with_clicks_message(kind, video, monkeypatch, capsy
     assert "Error" in err  # click's own message, e.g. "No such option: --bogus"
 
 
+RANGED_OPTIONS = {  # every number option with a range (issue 33, low items)
+    "--heading": ("monitor", "{video}", "--roi", ROI, "--heading"),
+    "--fps": ("analyze", "{video}", "--fps"),
+    "--max-people": ("analyze", "{video}", "--people", "all", "--max-people"),
+    "--duration": ("evaluate", "m.csv", "--out", "o", "--duration"),
+    "--grid-scale": ("evaluate", "m.csv", "--out", "o", "--grid-scale"),
+}
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "NaN"])
+@pytest.mark.parametrize("name", sorted(RANGED_OPTIONS))
+def test_ranged_options_refuse_nan_and_inf_as_not_a_number(
+    name, value, video, monkeypatch, capsys
+) -> None:
+    """``--heading nan`` was "Input should be less than or equal to 360"; ``--duration inf``
+    was taken."""
+    args = [a.format(video=video) for a in RANGED_OPTIONS[name]]
+    code, _out, err = run_main(monkeypatch, capsys, *args, value)
+    assert code == EXIT_USAGE, err
+    assert "Traceback" not in err
+    assert f"'{name}'" in err and f"'{value}' is not a" in err and "number" in err, err
+
+
+@pytest.mark.parametrize(
+    ("args", "shown"),
+    [
+        (
+            ("monitor", "{video}", "--roi", ROI, "--heading", "400"),
+            "400 is not in the range 0<=x<=360",
+        ),
+        (("analyze", "{video}", "--fps", "0.1"), "0.1 is not in the range 0.5<=x<=1000.0"),
+        (("analyze", "{video}", "--max-people", "3.5"), "'3.5' is not a whole number"),
+        (("evaluate", "m.csv", "--duration", "10"), "10 is not in the range x>=16.0"),
+    ],
+)
+def test_ranged_options_still_refuse_values_out_of_range(
+    args, shown, video, monkeypatch, capsys
+) -> None:
+    code, _out, err = run_main(monkeypatch, capsys, *(a.format(video=video) for a in args))
+    assert code == EXIT_USAGE, err
+    assert shown in err, err
+
+
 def test_help_and_a_clean_run_still_exit_0(video, monkeypatch, capsys) -> None:
     assert run_main(monkeypatch, capsys, "--help")[0] == 0
     assert run_main(monkeypatch, capsys, "analyze", "--help")[0] == 0

@@ -41,6 +41,9 @@ def _load(tmp_path: Path, text: str):
         ),
         ("pose: {min_keypoint_conf: -0.1}\n", ["pose.min_keypoint_conf", "allowed: >= 0 and <= 1"]),
         ("signal: {top_k: 0}\n", ["signal.top_k", "allowed: >= 1 and <= 1024"]),
+        # nan and inf are no numbers, not out of range (--horizon nan said "<= 86400")
+        ("rate: {horizon_s: .nan}\n", ["rate.horizon_s", "finite number", "allowed: > 0"]),
+        ("pose: {redetect_s: .inf}\n", ["pose.redetect_s", "finite number", "allowed: >= 0"]),
         ("selection: {dark_max_brightness: 90}\n", ["dark_max_brightness must not exceed"]),
         ("signal: {band_bpm: [35, 8]}\n", ["band_bpm must be (low, high)"]),
         # fixed sets: every allowed value is named

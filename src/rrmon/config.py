@@ -44,7 +44,8 @@ def _numeric(annotation: Any) -> bool:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # nan passes no range check as "not a number": pydantic would call it out of range
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     @model_validator(mode="before")
     @classmethod
@@ -504,6 +505,7 @@ def _locate(loc: tuple[int | str, ...]) -> tuple[type[BaseModel] | None, FieldIn
 
 
 _BOUNDS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+_RANGE_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
 
 
 def _describe(exc: ValidationError, origin: str) -> str:
@@ -516,7 +518,7 @@ def _describe(exc: ValidationError, origin: str) -> str:
             msg = "unknown setting"
             if parent is not None:
                 msg += f"; allowed: {', '.join(parent.model_fields)}"
-        elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        elif err["type"] in (*_RANGE_ERRORS, "finite_number"):
             bounds = [
                 f"{sym} {getattr(m, attr):g}"
                 for m in (info.metadata if info else [])

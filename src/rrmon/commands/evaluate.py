@@ -14,6 +14,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from rrmon.commands.options import NumberRange
 from rrmon.errors import InputError, Interrupted, OutputError, UsageError
 from rrmon.evaluate.manifest import DEFAULT_GROUP_BY
 
@@ -108,9 +109,15 @@ def evaluate_command(
         None, "--simulate-grid", help="First simulate the paper's study design into DIR."
     ),
     grid_scale: float = typer.Option(
-        1.0, min=0.01, max=10.0, help="Multiply the paper's session counts (grid)."
+        1.0,
+        min=0.01,
+        max=10.0,
+        parser=NumberRange(0.01, 10.0),
+        help="Multiply the paper's session counts (grid).",
     ),
-    duration: float = typer.Option(70.0, min=16.0, help="Seconds per simulated session."),
+    duration: float = typer.Option(
+        70.0, min=16.0, parser=NumberRange(16.0), help="Seconds per simulated session."
+    ),
     resolution: str = typer.Option(None, help="Simulated video size, e.g. 480x270."),
     fps: float = typer.Option(None, help="Simulated frame rate (default: each camera's)."),
 ) -> None:

@@ -14,6 +14,7 @@ Square brackets in help texts are escaped (``\\[``): typer reads help as rich ma
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -37,8 +38,53 @@ PANELS = (INPUT, METHOD, PEOPLE, MOTION, OUTPUTS, REPORTS, LIVE, BOARD, ROS2)
 CAMERAS_INSTEAD = "Required, unless --rgb/--nir/--thermal/--lowlight name the cameras."
 
 
+class NumberRange:
+    """Parse a number option's text and refuse it outside ``[min, max]``, nan and inf first.
+
+    typer's own range check (``min=``, ``max=``) lets a float ``nan`` through (typer
+    < 0.17: every comparison with nan is false) or calls it out of range ("Input should be
+    less than or equal to 360", typer ≥ 0.17), and takes ``inf`` where only a lower bound
+    is set. A value that is not a finite number is refused as such, with the option's
+    name (click adds it to ``BadParameter``). ``number`` is the option's type, ``float``
+    or ``int``; typer still shows the range in ``--help`` from the same ``min``/``max``.
+    """
+
+    def __init__(
+        self, min: float | None = None, max: float | None = None, number: type = float
+    ) -> None:
+        self.min, self.max, self.number = min, max, number
+        self.__name__ = number.__name__  # typer names a parser's type after it
+
+    def __call__(self, value: Any) -> Any:
+        kind = "a whole number" if self.number is int else "a number"
+        try:
+            parsed = self.number(value)
+        except (TypeError, ValueError):
+            raise typer.BadParameter(f"{value!r} is not {kind}") from None
+        if not math.isfinite(parsed):
+            raise typer.BadParameter(f"{value!r} is not {kind}")
+        low = self.min is not None and parsed < self.min
+        high = self.max is not None and parsed > self.max
+        if low or high:
+            raise typer.BadParameter(f"{value} is not in the range {self.describe()}")
+        return parsed
+
+    def describe(self) -> str:
+        """The range as typer's help writes it: ``0<=x<=360``, ``x>=16.0``."""
+        low = "" if self.min is None else f"{self.min}<="
+        high = "" if self.max is None else f"<={self.max}"
+        return f"{low}x{high}" if low and high else f"x>={self.min}" if low else f"x{high}"
+
+
 def option(panel: str, help: str, *decls: str, **kwargs: Any) -> Any:
-    """A ``typer.Option`` in ``panel`` of ``--help``."""
+    """A ``typer.Option`` in ``panel`` of ``--help``.
+
+    An option with ``min``/``max`` is parsed by ``NumberRange`` (a float unless
+    ``number=int``), which refuses nan and inf as "not a number".
+    """
+    number = kwargs.pop("number", float)
+    if "min" in kwargs or "max" in kwargs:
+        kwargs.setdefault("parser", NumberRange(kwargs.get("min"), kwargs.get("max"), number))
     return typer.Option(*decls, help=help, rich_help_panel=panel, **kwargs)
 
 
@@ -134,7 +180,10 @@ People = Annotated[
     option(PEOPLE, "one: the subject (largest person); all: every person in view.", "--people"),
 ]
 MaxPeople = Annotated[
-    int, option(PEOPLE, "With --people all: at most this many.", "--max-people", min=1, max=64)
+    int,
+    option(
+        PEOPLE, "With --people all: at most this many.", "--max-people", min=1, max=64, number=int
+    ),
 ]
 Redetect = Annotated[
     float | None,
