@@ -820,3 +820,52 @@ def test_new_mission_without_a_report_or_board_is_a_usage_error(tmp_path: Path) 
     cmd = [sys.executable, "-m", "rrmon", "monitor", str(video), "--new-mission"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "--new-mission applies to" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("mode", "warned"), [(0o644, True), (0o640, True), (0o600, False)], ids=["644", "640", "600"]
+)
+def test_a_token_file_others_can_read_is_warned_of(tmp_path: Path, mode: int, warned: bool):
+    """Issue 33, low items: a world-readable token file was taken silently. It is still
+    taken (the token works; a field user is not stopped), with a warning as ssh gives."""
+    from rrmon.sinks.http import token_file_notice
+
+    token = tmp_path / "my token"
+    token.write_text(TOKEN + "\n")
+    token.chmod(mode)
+    notice = token_file_notice(token, "--board-token-file")
+    assert (notice is not None) == warned and read_token(token) == TOKEN
+    if warned:
+        assert notice == (
+            f"--board-token-file {token}: other users can read this token "
+            f"(mode {mode:04o}); chmod 600 '{token}'"
+        )
+    assert token_file_notice(tmp_path / "missing") is None  # read_token says what is wrong
+    assert token_file_notice(Path("/dev/null")) is None  # not a file that keeps a secret
+
+
+def test_monitor_warns_of_token_files_others_can_read(
+    tmp_path: Path, endpoints: list[Endpoint], monkeypatch, capsys
+) -> None:
+    """Both token files, 0644: one line each on stderr and in the report's warnings."""
+    from test_faults_input import run_main
+    from test_live_data import ROI, breathing_frames, write_mp4
+
+    video = write_mp4(tmp_path / "v.mp4", breathing_frames(20.0))
+    ep = Endpoint()
+    endpoints.append(ep)
+    token = tmp_path / "token"
+    token.write_text(TOKEN + "\n")
+    token.chmod(0o644)
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    args = ["monitor", str(video), "--roi", ROI, "-q", "--json", str(tmp_path / "r.json")]
+    args += ["--report-url", ep.url, "--report-token-file", str(token)]
+    args += ["--report-outbox", str(tmp_path / "outbox"), "--location", "48.1,11.5"]
+    args += ["--board", "0", "--board-token-file", str(token)]
+    code, _out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 0, err
+    for option in ("--report-token-file", "--board-token-file"):
+        line = f"{option} {token}: other users can read this token (mode 0644)"
+        assert [x for x in err.splitlines() if line in x] == [f"warning: {line}; chmod 600 {token}"]
+        warnings = json.loads((tmp_path / "r.json").read_text())["warnings"]
+        assert f"{line}; chmod 600 {token}" in warnings

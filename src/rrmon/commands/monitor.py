@@ -138,7 +138,7 @@ def monitor_command(
     notices = session.check_outputs(files, STREAMED)
     if mcap is not None:
         check_mcap_path(mcap)  # before the notices: an existing file is refused, not replaced
-    warn(notices)
+    warn([*notices, *live.notices])
     sinks = LiveSinks(live, triage, console)
     monitor, sources, ended, warnings, tel = _run(session, sinks)
     seg = monitor.segment

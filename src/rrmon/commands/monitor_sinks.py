@@ -56,7 +56,8 @@ class Ros2:
 @dataclass(frozen=True)
 class LiveOptions:
     """``monitor``'s own options, checked: ``foxglove`` and ``board`` as (host, port),
-    ``delivery`` as (URL, token, outbox) for ``--report-url``."""
+    ``delivery`` as (URL, token, outbox) for ``--report-url``; ``notices``: what to warn
+    of at the start and in the report (a token file other users can read)."""
 
     jsonl: Path | None
     ros2: Ros2
@@ -69,6 +70,7 @@ class LiveOptions:
     quiet: bool
     realtime: bool
     new_mission: bool = False
+    notices: tuple[str, ...] = ()
 
     @property
     def reporting(self) -> bool:
@@ -84,6 +86,7 @@ class LiveOptions:
 def check_live_options(params: dict[str, Any], inputs: list[str]) -> LiveOptions:
     """``monitor``'s own options from its parameters, checked (UsageError, exit 2)."""
     from rrmon.sinks.foxglove import parse_endpoint
+    from rrmon.sinks.http import token_file_notice
 
     p = params
     ros2 = check_ros2(inputs, p["ros2_transport"], p["ros2_qos"], p["ros_namespace"])
@@ -101,9 +104,12 @@ def check_live_options(params: dict[str, Any], inputs: list[str]) -> LiveOptions
         from rrmon.sinks.ros2 import namespace_prefix
 
         namespace_prefix(ros2.namespace)  # a name ROS 2 refuses: exit 2 now, not later
+    tokens = {"--report-token-file": p["report_token_file"]}  # each read by now
+    tokens["--board-token-file"] = p["board_token_file"]
+    notices = (token_file_notice(path, name) for name, path in tokens.items() if path)
     live = LiveOptions(
         p["jsonl"], ros2, foxglove, p["mcap"], p["casualty_reports"], delivery, board,
-        board_token, p["quiet"], p["realtime"], p["new_mission"],
+        board_token, p["quiet"], p["realtime"], p["new_mission"], tuple(filter(None, notices)),
     )  # fmt: skip
     if live.new_mission and not live.numbering:
         raise UsageError("--new-mission applies to --casualty-reports, --report-url and --board")
@@ -315,9 +321,10 @@ class LiveSinks:
     def describe_deliveries(self, report: dict[str, Any]) -> str | None:
         """The report's ``casualty_reports`` and ``board``, and every output's problems as
         warnings (the reporter's deliveries, outbox and schema notes; the recording; the
-        board); returns the first output that failed to write (``--jsonl``, the reports
-        file, ``--mcap``), which ends the command with exit 5."""
-        found: list[str] = []
+        board; a token file others can read); returns the first output that failed to
+        write (``--jsonl``, the reports file, ``--mcap``), which ends the command with
+        exit 5."""
+        found = list(self.live.notices)
         if self.reporter is not None:
             path = self.live.casualty_reports
             report["casualty_reports"] = {

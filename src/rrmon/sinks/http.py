@@ -32,8 +32,11 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import random
 import re
+import shlex
+import stat
 import threading
 import time
 from pathlib import Path
@@ -98,6 +101,27 @@ def read_token(path: Path, option: str = "--report-token-file") -> str:
     if not token or any(c.isspace() for c in token):
         raise UsageError(f"{option} {path}: expected one token, no spaces")
     return check_token(token, f"{option} {path}")
+
+
+def token_file_notice(path: Path, option: str = "--report-token-file") -> str | None:
+    """A one-line warning when the token file of ``option`` is a regular file that other
+    users can read (group or others have read permission), else None.
+
+    ssh refuses a private key that is "too open"; a token file is only warned of: the
+    token still works, and a field user who copied it onto the robot with the default
+    umask (0644) would otherwise be stopped at the start of a mission. A pipe
+    (``<(pass show token)``) or a missing file is no concern here.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None  # read_token says what is wrong with it
+    if not stat.S_ISREG(mode) or not mode & 0o044:
+        return None
+    return (
+        f"{option} {path}: other users can read this token (mode {stat.S_IMODE(mode):04o}); "
+        f"chmod 600 {shlex.quote(str(path))}"
+    )
 
 
 def check_report_url(url: str, option: str = "--report-url") -> str:
