@@ -181,6 +181,25 @@ def test_beyond_loopback_the_board_needs_a_token() -> None:
         BoardServer(CasualtyBoard(), "0.0.0.0", 0)
 
 
+def test_an_ipv6_address_is_shown_in_brackets() -> None:
+    """Issue 33, low items: the board bound to ``[::]`` was named ``:::PORT``."""
+    import socket
+
+    with pytest.raises(UsageError, match=r"^--board \[::\]:8080: serving beyond this machine"):
+        BoardServer(CasualtyBoard(), "::", 8080)
+    with socket.socket(socket.AF_INET6) as busy:
+        busy.bind(("::1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(UsageError, match=rf"^--board \[::1\]:{port}: Address already"):
+            BoardServer(CasualtyBoard(), "::1", port)
+    server = BoardServer(CasualtyBoard(), "::", 0, token="t0ken")
+    try:
+        assert server.url == f"http://[::]:{server.port}/"
+    finally:
+        server.close()
+
+
 def test_the_page_loads_no_asset_from_elsewhere() -> None:
     static = Path(__file__).parents[1] / "src" / "rrmon" / "triage" / "board" / "static"
     for f in static.iterdir():

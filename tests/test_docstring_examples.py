@@ -29,6 +29,7 @@ STAGES = (
     "rrmon.motion.platform",
     "rrmon.sinks.casualty",
     "rrmon.sinks.http",
+    "rrmon.sinks.foxglove",
     "rrmon.sources.platform",
     "rrmon.frames",
     "rrmon.commands.summary",

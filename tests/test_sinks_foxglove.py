@@ -220,6 +220,23 @@ def test_endpoints() -> None:
             parse_endpoint(bad)
 
 
+def test_an_ipv6_address_is_shown_in_brackets() -> None:
+    """Issue 33, low items: ``--foxglove [::1]:PORT`` on a port in use said ``::1:PORT``."""
+    import socket
+
+    with socket.socket(socket.AF_INET6) as busy:
+        busy.bind(("::1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(UsageError, match=rf"^--foxglove \[::1\]:{port}: cannot listen"):
+            FoxgloveSink(("::1", port))
+    sink = FoxgloveSink(("::1", 0))
+    try:
+        assert sink.url == f"ws://[::1]:{sink.port}"
+    finally:
+        sink.close()
+
+
 def test_nothing_listens_or_publishes_by_default(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -99,6 +99,18 @@ def parse_endpoint(text: str, option: str = "--foxglove") -> tuple[str, int]:
     return host, int(port)
 
 
+def show_endpoint(host: str, port: int | str) -> str:
+    """``host:port`` as a URL writes it, an IPv6 host in brackets (``parse_endpoint``'s
+    inverse): ``[::]:8080``, not ``:::8080``.
+
+    Examples
+    --------
+    >>> show_endpoint("::", 8080), show_endpoint("0.0.0.0", 8765)
+    ('[::]:8080', '0.0.0.0:8765')
+    """
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
 def check_mcap_path(path: Path) -> Path:
     """``path`` when it can be created; an existing file (an input, say) is refused."""
     if path.exists():
@@ -160,9 +172,9 @@ class FoxgloveSink:
                 )
             except Exception as exc:  # the SDK raises its own error types for bind failures
                 self.close()
-                raise UsageError(f"--foxglove {host}:{port}: cannot listen ({exc})") from None
-            shown = f"[{host}]" if ":" in host else host
-            self.url = f"ws://{shown}:{self._server.port}"
+                where = show_endpoint(host, port)
+                raise UsageError(f"--foxglove {where}: cannot listen ({exc})") from None
+            self.url = f"ws://{show_endpoint(host, self._server.port)}"
 
     @property
     def port(self) -> int | None:

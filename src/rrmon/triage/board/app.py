@@ -31,6 +31,7 @@ from importlib.resources import files
 from typing import Any
 
 from rrmon.errors import UsageError
+from rrmon.sinks.foxglove import show_endpoint
 from rrmon.triage.board.state import CasualtyBoard
 
 log = logging.getLogger(__name__)
@@ -277,9 +278,10 @@ class BoardServer:
     ) -> None:
         import uvicorn
 
+        where = show_endpoint(host, port)
         if token is None and not is_loopback(host):
             raise UsageError(
-                f"--board {host}:{port}: serving beyond this machine needs --board-token-file"
+                f"--board {where}: serving beyond this machine needs --board-token-file"
             )
         self.board, self.host = board, host
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -289,7 +291,7 @@ class BoardServer:
             self._sock.bind((host, port))
         except OSError as exc:
             self._sock.close()
-            raise UsageError(f"--board {host}:{port}: {exc.strerror or exc}") from None
+            raise UsageError(f"--board {where}: {exc.strerror or exc}") from None
         self.port = self._sock.getsockname()[1]
         self.token = token
         self.limit = ConnectionLimit(max_connections())
@@ -310,8 +312,7 @@ class BoardServer:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return f"http://{show_endpoint(self.host, self.port)}/"
 
     def wait_started(self, timeout_s: float = 10.0) -> bool:
         """Whether the server accepts requests within ``timeout_s``."""
