@@ -231,7 +231,7 @@ def test_dds_platform_reads_the_robots_imu_and_odometry(dds_env: dict[str, str])
 
     from rrmon.motion.platform import platform_check
     from rrmon.sources.platform import open_platform
-    from rrmon.sources.ros2_types import Imu_, Odometry_, header
+    from rrmon.sources.ros2_types import Imu_, Odometry_, Vector3_, header
 
     imu_w, odom_w = _writer("/robot/imu", Imu_), _writer("/robot/odom", Odometry_)
     feed, live = open_platform(["ros2:/cam"], "/robot/imu", "/robot/odom")
@@ -242,6 +242,10 @@ def test_dds_platform_reads_the_robots_imu_and_odometry(dds_env: dict[str, str])
                 lambda w=w: w.get_publication_matched_status().current_count == 1, 60, "match"
             )
         imu, odom = _dds_imu(), _dds_odometry()  # ω = (0.5, -0.25, 1.5) rad/s, v = 0.8 m/s
+        wild = _dds_imu()  # a rate no gyro measures: dropped, counted (issue 33, low items)
+        wild.angular_velocity = Vector3_(0.0, 1e200, 0.0)
+        wild.header = header(499.99, "imu")
+        imu_w.write(wild)  # type: ignore[attr-defined]
         for k in range(50):
             imu.header = header(500.0 + 0.01 * k, "imu")
             imu_w.write(imu)  # type: ignore[attr-defined]
@@ -262,7 +266,10 @@ def test_dds_platform_reads_the_robots_imu_and_odometry(dds_env: dict[str, str])
     c = platform_check(s, 500.0, 500.49, focal_px=500.0, threshold_px=0.32, max_gap_s=1.0)
     assert c is not None and c.moving and c.speed_mps == pytest.approx(0.8)
     assert c.angular_rate_dps == pytest.approx(math.degrees(math.sqrt(0.25 + 0.0625 + 2.25)))
-    assert live.warnings == []
+    assert live.warnings == [
+        "--imu-topic /robot/imu: 1 samples no robot can measure (beyond 35 rad/s, or not a "
+        "number; up to 1e+200 rad/s) were dropped; the others are used"
+    ]
     with pytest.raises(InputError, match=r"/robot/odom: not a sensor_msgs/msg/Imu topic.*"
                        r"carries nav_msgs/msg/Odometry.*present: /robot/imu"):  # fmt: skip
         open_platform(["ros2:/cam"], "/robot/odom", None)

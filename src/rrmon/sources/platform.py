@@ -14,7 +14,10 @@ driver leaves it at zero), on the clock the camera's frames are stamped on.
 
 A sample stamped far off its topic's clock (one IMU message an hour ahead among
 thousands) would stop every later one, since the feed keeps only samples newer than its
-last: ``StampFilter`` drops it instead, and the drops are warned of. A CameraInfo whose K
+last: ``StampFilter`` drops it instead, and the drops are warned of. A sample no robot
+can measure (a rate beyond a gyro's full scale, a speed beyond any robot's, a value that
+is not a finite number) would make every window it falls in "moving" with no rate to
+show: ``ValueFilter`` drops it, counted and warned of the same way. A CameraInfo whose K
 cannot be its image's (``rrmon.sources.navsat.info_problem``: an image width of 0, a
 field of view no camera has) is refused, with the reason, as one without a K is.
 """
@@ -42,6 +45,13 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 HISTORY = 256  # samples a live reader holds: an IMU's bursts (sensor-data QoS keeps 5)
 OUTLIER_S = 1.0  # a stamp this far off its topic's clock (stamp - arrival) is an outlier
 AGREE = 3  # samples in a row on one clock that make it the topic's (at the start, a jump)
+# The most a sample can say. MAX_RATE_RADPS: ±2000 °/s (34.9 rad/s) is the full scale of
+# the MEMS gyros robots carry (Bosch BMI088, TDK ICM-20948/-42688, ADIS16470), so a rate
+# beyond it on any axis was never measured; a robot's body turns at a few rad/s.
+# MAX_SPEED_MPS: 100 m/s (360 km/h) is beyond every ground robot (a few m/s) and every
+# drone of a triage mission, and far below a corrupt float.
+MAX_RATE_RADPS = 35.0
+MAX_SPEED_MPS = 100.0
 
 
 class StampFilter:
@@ -113,6 +123,74 @@ class StampFilter:
         )
 
 
+class ValueFilter:
+    """Which samples of one topic carry values a robot can measure.
+
+    A sample is dropped where any axis of its angular velocity exceeds ``MAX_RATE_RADPS``
+    or of its linear velocity ``MAX_SPEED_MPS`` (Odometry), or a value is not finite;
+    only the quantities the session uses are checked (``rates``: an Odometry's angular
+    velocity, used without an Imu topic). ``dropped`` counts them, ``worst`` is the
+    largest finite value dropped with its unit (None where all were nan or inf).
+
+    Examples
+    --------
+    >>> f = ValueFilter(IMU)
+    >>> [f.take((0.0, w, 0.0)) for w in (0.2, 1e200, float("nan"), -30.0)]
+    [True, False, False, True]
+    >>> f.dropped, f.worst
+    (2, (1e+200, 'rad/s'))
+    """
+
+    def __init__(self, kind: str, rates: bool = True) -> None:
+        self.kind, self.rates = kind, rates
+        self.dropped = 0
+        self.worst: tuple[float, str] | None = None
+
+    def take(self, *values: tuple[float, float, float]) -> bool:
+        """Whether a sample of ``values`` goes on: an Imu's angular velocity, or an
+        Odometry's linear and angular velocity (the angular one checked where ``rates``)."""
+        bounds = [(MAX_RATE_RADPS, "rad/s")] if self.kind == IMU else [(MAX_SPEED_MPS, "m/s")]
+        if self.kind != IMU and self.rates:
+            bounds.append((MAX_RATE_RADPS, "rad/s"))
+        bad = False
+        for xyz, (bound, unit) in zip(values, bounds, strict=False):
+            for v in xyz:
+                if math.isfinite(v) and abs(v) <= bound:
+                    continue
+                bad = True
+                if math.isfinite(v) and (self.worst is None or abs(v) > self.worst[0]):
+                    self.worst = (abs(v), unit)
+        self.dropped += bad
+        return not bad
+
+    def warning(self, option: str, topic: str) -> str | None:
+        """What was dropped, for the report's warnings; None when nothing was."""
+        if not self.dropped:
+            return None
+        limits = f"{MAX_RATE_RADPS:g} rad/s" if self.kind == IMU else f"{MAX_SPEED_MPS:g} m/s"
+        if self.kind != IMU and self.rates:
+            limits += f" or {MAX_RATE_RADPS:g} rad/s"
+        worst = f"; up to {self.worst[0]:.3g} {self.worst[1]}" if self.worst else ""
+        return (
+            f"{option} {topic}: {self.dropped} samples no robot can measure (beyond {limits}, "
+            f"or not a number{worst}) were dropped; the others are used"
+        )
+
+
+def _dropped(values: ValueFilter, stamps: StampFilter, option: str, topic: str) -> list[str]:
+    """What the two filters of one topic dropped, for the report's warnings."""
+    notes = (values.warning(option, topic), stamps.warning(option, topic))
+    return [n for n in notes if n]
+
+
+def _values(kind: str, msg: Any) -> tuple[tuple[float, float, float], ...]:
+    """The velocities of an Imu (angular) or Odometry (linear, angular) message."""
+    if kind == IMU:
+        return (_xyz(msg.angular_velocity),)
+    twist = msg.twist.twist
+    return _xyz(twist.linear), _xyz(twist.angular)
+
+
 def _xyz(v: Any) -> tuple[float, float, float]:
     return float(v.x), float(v.y), float(v.z)
 
@@ -150,6 +228,7 @@ def read_platform(
     rates = imu_topic is None
     bad_k: Counter[str] = Counter()
     filters = {topic: StampFilter() for topic, kind, _ in wanted if kind != CAMERA_INFO}
+    plausible = {t: ValueFilter(kind, rates) for t, kind, _ in wanted if kind != CAMERA_INFO}
     with closing(open_bag(bag, wanted)) as reader:
         kinds = {topic: kind for topic, kind, _ in wanted}
         conns = [c for c in reader.connections if c.topic in kinds]
@@ -163,6 +242,8 @@ def read_platform(
                     else:
                         feed.camera = (float(msg.k[0]), int(msg.width))
                 continue
+            if not plausible[conn.topic].take(*_values(kind, msg)):
+                continue
             t = stamp_s(msg)
             t = recv_ns * 1e-9 if t is None else t
             for t_ok, m in filters[conn.topic].offer(t, recv_ns * 1e-9, (t, msg)):
@@ -173,9 +254,9 @@ def read_platform(
     if info_topic is not None and feed.camera is None:
         raise InputError(no_intrinsics("--camera-info-topic", info_topic, f"in {bag}", bad_k))
     for topic, _kind, option in wanted:
-        note = filters[topic].warning(option, topic) if topic in filters else None
-        if note:
-            log.warning(note)
+        if topic in filters:
+            for note in _dropped(plausible[topic], filters[topic], option, topic):
+                log.warning(note)
     return feed
 
 
@@ -192,7 +273,8 @@ class DdsPlatform:
 
         self.feed = PlatformFeed()
         self._notes: list[str] = []
-        self._filters: dict[str, tuple[StampFilter, str]] = {}
+        # per message type: its filters, its option and topic (for the warnings)
+        self._filters: dict[str, tuple[ValueFilter, StampFilter, str, str]] = {}
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         domain = domain_id()
@@ -211,7 +293,8 @@ class DdsPlatform:
                 )
             dds = Topic(dp, dds_topic(topic), MESSAGE_TYPES[kind])
             readers.append((DataReader(dp, dds, qos=reader_qos(depth=HISTORY)), kind))
-            self._filters[kind] = (StampFilter(), f"{option} {topic}")
+            values = ValueFilter(kind, rates=imu_topic is None)
+            self._filters[kind] = (values, StampFilter(), option, topic)
         for reader, kind in readers:
             thread = threading.Thread(
                 target=self._receive, args=(reader, kind, imu_topic is None), daemon=True
@@ -224,9 +307,11 @@ class DdsPlatform:
         from rrmon.sources.dds import take_samples
         from rrmon.sources.rosbag import stamp_s
 
-        stamps = self._filters[kind][0]
+        values, stamps, _, _ = self._filters[kind]
 
         def offer(msg: Any) -> None:
+            if not values.take(*_values(kind, msg)):
+                return
             now = time.time()
             t = stamp_s(msg)
             t = now if t is None else t
@@ -242,9 +327,9 @@ class DdsPlatform:
 
     @property
     def warnings(self) -> list[str]:
-        """Receiving errors, and the samples dropped as stamped off their topic's clock."""
-        dropped = [f.warning(*name.split(" ", 1)) for f, name in self._filters.values()]
-        return self._notes + [d for d in dropped if d]
+        """Receiving errors, and the samples dropped as implausible or as stamped off their
+        topic's clock."""
+        return self._notes + [n for f in self._filters.values() for n in _dropped(*f)]
 
     def close(self) -> None:
         """Stop receiving."""
