@@ -869,3 +869,58 @@ def test_monitor_warns_of_token_files_others_can_read(
         assert [x for x in err.splitlines() if line in x] == [f"warning: {line}; chmod 600 {token}"]
         warnings = json.loads((tmp_path / "r.json").read_text())["warnings"]
         assert f"{line}; chmod 600 {token}" in warnings
+
+
+def test_reports_left_for_another_url_are_found(tmp_path: Path) -> None:
+    """Issue 33, low items: fixing a --report-url typo left the old URL's reports in its
+    own outbox folder, unsent, without a word."""
+    from rrmon.sinks.outbox import stranded_outboxes
+
+    root = tmp_path / "outbox"
+    typo = _delivery("http://127.0.0.1:9/typo", root / "a", flush_s=0.0)
+    typo.close()
+    for rr in (12, 13, 14):
+        typo.outbox.put(_report(1, rr))
+    typo.outbox.done(typo.outbox.waiting()[0])  # sent: no longer counted
+    older = Outbox(root / "b")  # an outbox from before the URL was recorded
+    older.put(_report(2, 15))
+    Outbox(root / "c")  # empty: nothing to say
+    here = Outbox(root / "d")
+    here.put(_report(3, 16))
+    assert stranded_outboxes(here.folder, root) == [
+        (root / "a", 2, "http://127.0.0.1:9/typo"),
+        (root / "b", 1, None),
+    ]
+    assert stranded_outboxes(root / "a", root)[0][0] == root / "b"
+    assert stranded_outboxes(here.folder, tmp_path / "none") == []
+
+
+def test_monitor_says_where_another_urls_reports_wait(
+    tmp_path: Path, endpoints: list[Endpoint], monkeypatch, capsys
+) -> None:
+    from test_faults_input import run_main
+    from test_live_data import ROI, breathing_frames, write_mp4
+
+    from rrmon.sinks.outbox import default_outbox
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    typo = _delivery("http://127.0.0.1:9/typo", default_outbox("http://127.0.0.1:9/typo"))
+    typo.close()
+    for rr in (12, 13):
+        typo.outbox.put(_report(1, rr))
+    video = write_mp4(tmp_path / "v.mp4", breathing_frames(20.0))
+    ep = Endpoint()
+    endpoints.append(ep)
+    (tmp_path / "token").write_text(TOKEN)
+    (tmp_path / "token").chmod(0o600)
+    args = ["monitor", str(video), "--roi", ROI, "-q", "--location", "48.1,11.5"]
+    args += ["--report-url", ep.url, "--report-token-file", str(tmp_path / "token")]
+    code, out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 0, err
+    folder = typo.outbox.folder
+    said = [line for line in out.splitlines() if "wait unsent" in line]
+    assert said == [
+        f"casualty reports: 2 for http://127.0.0.1:9/typo wait unsent in {folder}: add "
+        f"--report-outbox {folder} to send them to this --report-url, or remove that folder"
+    ]
+    assert ep.received == []  # they are not sent to the new URL unasked

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
+from rich.markup import escape
 
 from rrmon.errors import UsageError
 from rrmon.sinks import Sink
@@ -243,6 +244,7 @@ class LiveSinks:
             pending = len(self.http.outbox.pending())
             if pending:
                 self.console.print(f"casualty reports: replaying {pending} from the outbox")
+            self._print_stranded()
         self.reporter = CasualtyReporter(
             deliveries,
             layout=self.triage.layout,
@@ -252,6 +254,22 @@ class LiveSinks:
             ids=self.ids,
         )
         self.sinks.append(self.reporter)
+
+    def _print_stranded(self) -> None:
+        """One line for each other URL's outbox that still holds reports (a --report-url
+        typo fixed leaves them there): how many, for which URL, and what to do."""
+        from rrmon.sinks.outbox import stranded_outboxes
+
+        assert self.http is not None
+        for folder, n, url in stranded_outboxes(self.http.outbox.folder):
+            was = url if url is not None else "an earlier --report-url (not recorded)"
+            self.console.print(
+                f"[yellow]casualty reports: {n} for {escape(was)} wait unsent in "
+                f"{escape(str(folder))}[/]: add --report-outbox {escape(str(folder))} to send "
+                "them to this --report-url, or remove that folder",
+                highlight=False,
+                soft_wrap=True,
+            )
 
     def _open_board(self, stack: ExitStack) -> None:
         """The casualty board's server, fed by its state as a sink."""

@@ -171,6 +171,7 @@ class HttpDelivery:
     ) -> None:
         self.url = check_report_url(url)
         self.outbox = outbox
+        outbox.claim(self.url)  # which URL its reports are for, should the next one differ
         check_token(token)
         self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
         self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s

@@ -3,7 +3,9 @@
 ``Outbox`` keeps the reports ``rrmon.sinks.http.HttpDelivery`` has not had acknowledged
 yet, one file each, with a ledger of those that were (``sent.log``), so a report survives
 a restart of rrmon; by default one per URL under ``$XDG_STATE_HOME/rrmon/outbox``
-(``default_outbox``).
+(``default_outbox``), each with the URL it is for (``url``). A session told of a new URL
+(a typo fixed) would leave the old URL's reports unsent without a word:
+``stranded_outboxes`` finds them, for the session to say so.
 
 ``MissionIds`` numbers casualties across the sessions of a mission (``casualty_ids`` under
 ``$XDG_STATE_HOME/rrmon``): each person a session reports gets the next free id, so two
@@ -56,6 +58,7 @@ class Outbox:
     """
 
     LEDGER = "sent.log"
+    URL = "url"  # the URL its reports are for (``claim``): the folder's name is a digest
 
     def __init__(self, folder: str | Path) -> None:
         self.folder = Path(folder)
@@ -83,6 +86,17 @@ class Outbox:
                 atomic_write_text(ledger, "".join(f"{k}\n" for k in sent[-1:]))
             except OSError as exc:
                 self._failed("compacting its ledger", exc)
+
+    def claim(self, url: str) -> None:
+        """Record that this outbox's reports go to ``url`` (the last URL it served). A
+        disk that will not take it is no concern: only ``stranded_outboxes`` reads it."""
+        path = self.folder / self.URL
+        with self._lock:
+            try:
+                if recorded_url(self.folder) != url:
+                    atomic_write_text(path, url + "\n")
+            except OSError as exc:
+                log.debug("report outbox %s: recording its URL failed (%s)", self.folder, exc)
 
     def _probe(self) -> None:
         """Raise the ``OSError`` of a folder rrmon cannot write in (read-only, no
@@ -218,6 +232,48 @@ def default_outbox(url: str) -> Path:
     """Where the outbox of ``url`` lives unless ``--report-outbox`` says: one per URL
     under ``$XDG_STATE_HOME/rrmon/outbox`` (``~/.local/state``), so a restart finds it."""
     return state_folder() / "outbox" / hashlib.sha256(url.encode()).hexdigest()[:12]
+
+
+def recorded_url(folder: Path) -> str | None:
+    """The URL the outbox in ``folder`` was last used for (``Outbox.claim``); None where
+    none was recorded (an outbox written before rrmon recorded it, or unreadable)."""
+    try:
+        return (folder / Outbox.URL).read_text(encoding="utf-8").strip() or None
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def unsent(folder: Path) -> int:
+    """How many reports the outbox in ``folder`` holds unsent, read without opening it
+    (``Outbox`` would tidy it): its report files, less those its ledger says were sent."""
+    try:
+        names = {p.stem for p in folder.glob("[0-9]*.json") if _KEY.fullmatch(p.stem)}
+        ledger = folder / Outbox.LEDGER
+        sent = set(ledger.read_text(encoding="utf-8").split()) if ledger.is_file() else set()
+    except (OSError, UnicodeDecodeError):
+        return 0
+    return len(names - sent)
+
+
+def stranded_outboxes(
+    current: Path, root: Path | None = None
+) -> list[tuple[Path, int, str | None]]:
+    """The default outboxes (under ``root``, ``$XDG_STATE_HOME/rrmon/outbox``) other than
+    ``current`` that hold unsent reports: (folder, how many, the URL they are for or None),
+    by name. Their reports go nowhere until a session sends them (with
+    ``--report-outbox FOLDER``) or someone removes the folder."""
+    root = root if root is not None else state_folder() / "outbox"
+    try:
+        folders = [f for f in root.iterdir() if f.is_dir()]
+        here = current.resolve()
+    except OSError:
+        return []
+    found = []
+    for folder in folders:
+        n = unsent(folder)
+        if n and folder.resolve() != here:
+            found.append((folder, n, recorded_url(folder)))
+    return sorted(found)
 
 
 class MissionIds:
