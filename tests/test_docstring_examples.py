@@ -30,6 +30,7 @@ STAGES = (
     "rrmon.sinks.casualty",
     "rrmon.sinks.http",
     "rrmon.sinks.foxglove",
+    "rrmon.sinks.exchange",
     "rrmon.sources.platform",
     "rrmon.frames",
     "rrmon.commands.summary",

@@ -50,9 +50,11 @@ class Endpoint:
     ``script`` gives the behaviour of successive requests (then ``ok``): ``drop`` closes
     the connection unanswered, ``delay`` stores the report but answers after the client
     gave up, ``refuse`` answers 503 with Retry-After, ``hold`` stores it and answers
-    only when ``release`` is set. ``stored`` keeps each idempotency key once, as a
-    server that honours the key would; ``received`` every try, ``arrivals`` the time
-    (``now``) of each, ``bodies`` the report each carried.
+    only when ``release`` is set, ``drip200`` stores it and answers a byte every 50 ms
+    (its status line, then a header without end), ``drip503`` the same with a 503 and
+    not stored, ``crawl200`` stores it and drips a byte every 200 ms. ``stored`` keeps
+    each idempotency key once, as a server that honours the key would; ``received`` every
+    try, ``arrivals`` the time (``now``) of each, ``bodies`` the report each carried.
     """
 
     def __init__(
@@ -110,8 +112,14 @@ class Endpoint:
                     self.send_header("Retry-After", "0.2")
                     self.end_headers()
                     return
+                if act == "drip503":
+                    self._drip(503, 0.05)
+                    return
                 with outer.lock:
                     outer.stored.setdefault(key, json.loads(body))
+                if act in ("drip200", "crawl200"):
+                    self._drip(200, 0.05 if act == "drip200" else 0.2)
+                    return
                 if act == "delay":
                     time.sleep(1.0)  # the client's time-out is 0.3 s
                 if act == "hold":
@@ -133,6 +141,19 @@ class Endpoint:
                     return
                 self.send_response(200)
                 self.end_headers()
+
+            def _drip(self, status: int, every_s: float) -> None:
+                """A byte every ``every_s``: each read returns in time, the answer never
+                ends (a slow-drip server); until the client goes or ``release``."""
+                answer = f"HTTP/1.1 {status} Slow\r\nX-Drip: ".encode() + b"x" * 100_000
+                self.close_connection = True
+                try:
+                    for i in range(len(answer)):
+                        self.wfile.write(answer[i : i + 1])
+                        if outer.release.wait(every_s):
+                            return
+                except OSError:  # the client gave up on it
+                    pass
 
         self.server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
         self.server.daemon_threads = True
@@ -924,3 +945,36 @@ def test_monitor_says_where_another_urls_reports_wait(
         f"--report-outbox {folder} to send them to this --report-url, or remove that folder"
     ]
     assert ep.received == []  # they are not sent to the new URL unasked
+
+
+@pytest.mark.parametrize(
+    ("script", "tries", "stored"),
+    [
+        (["drip200"], 1, 1),  # its status line said 200 in time: acknowledged, sent once
+        (["drip503"], 2, 1),  # it said 503: tried again, as any 503
+        (["crawl200"], 2, 1),  # too slow to say even that: tried again, the same key
+    ],
+    ids=["200-in-time", "503", "too-slow"],
+)
+def test_a_dripped_answer_does_not_hold_the_sender(
+    tmp_path: Path, endpoints: list[Endpoint], script: list[str], tries: int, stored: int
+) -> None:
+    """Issue 33, low items: an endpoint that dripped its answer a byte a second held the
+    sender for over 70 s (no read ever timed out), and the report was sent again by the
+    next session though its answer had begun "HTTP/1.1 200". The whole exchange has a
+    deadline (here 1 s); a 2xx status line that arrived within it acknowledges the report."""
+    ep = Endpoint(script)
+    endpoints.append(ep)
+    http = _delivery(ep.url, tmp_path / "outbox", deadline_s=1.0, flush_s=0.0)
+    start = time.monotonic()
+    try:
+        http.send(_report(1, 12))
+        _wait_for(lambda: http.sent == 1, 5.0, "the report acknowledged")
+    finally:
+        http.close()
+    assert time.monotonic() - start < 4.0  # a deadline and a back-off, not the drip's end
+    assert len(ep.received) == tries and len(ep.stored) == stored
+    again = _delivery(ep.url, tmp_path / "outbox", flush_s=0.0)  # the next session
+    time.sleep(0.3)
+    again.close()
+    assert len(ep.received) == tries and again.sent == 0  # nothing left to send

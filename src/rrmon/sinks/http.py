@@ -24,7 +24,10 @@ report is recorded in the outbox's ledger before its file goes and is never sent
 the one case where the same report can arrive twice is a report the endpoint took but
 whose answer never came back (rrmon killed, or the answer lost, mid-send), and that
 second copy has the same key (and, in the systems layout, a later ``time_ago``). Only the
-status line and headers of an answer are read, never its body.
+status line and headers of an answer are read, never its body, and the whole exchange has
+``deadline_s`` (``rrmon.sinks.exchange``): an endpoint that drips its answer a byte a
+second does not hold the sender, and one whose status line said 2xx before the deadline
+took the report, which is not sent again.
 """
 
 from __future__ import annotations
@@ -49,6 +52,9 @@ from rrmon.triage.casualty import report_errors, stamp_report
 log = logging.getLogger(__name__)
 
 TIMEOUT_S = 5.0  # one request's connect/read/write limit
+# the whole exchange's, connect to the answer's headers: an answer dripped a byte a second
+# never trips TIMEOUT_S (rrmon.sinks.exchange)
+DEADLINE_S = 2 * TIMEOUT_S
 BACKOFF_S = (0.5, 30.0)  # first retry delay, and the most it doubles to
 FLUSH_S = 10.0  # at the end of a session, how long to wait for the outbox to empty
 REJECTED = frozenset({400, 413, 415, 422})  # the endpoint will never take this report
@@ -168,6 +174,7 @@ class HttpDelivery:
         backoff_s: tuple[float, float] = BACKOFF_S,
         flush_s: float = FLUSH_S,
         clock: Clock | None = None,
+        deadline_s: float = DEADLINE_S,
     ) -> None:
         self.url = check_report_url(url)
         self.outbox = outbox
@@ -175,6 +182,10 @@ class HttpDelivery:
         check_token(token)
         self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
         self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s
+        from rrmon.sinks.exchange import Deadline
+
+        self.deadline_s = deadline_s
+        self._deadline = Deadline()  # the exchange under way (the sender's, one at a time)
         self.clock = clock if clock is not None else WallClock()
         self.sent = 0
         self.rejected: list[str] = []
@@ -210,7 +221,12 @@ class HttpDelivery:
     def _run(self) -> None:
         import httpx
 
-        with httpx.Client(timeout=self.timeout_s, headers=self._headers) as client:
+        from rrmon.sinks.exchange import BoundedTransport
+
+        transport = BoundedTransport(self._deadline)
+        with httpx.Client(
+            timeout=self.timeout_s, headers=self._headers, transport=transport
+        ) as client:
             while not self._stop.is_set():
                 self._wake.clear()
                 try:
@@ -298,6 +314,7 @@ class HttpDelivery:
             log.warning("outbox %s: not a valid report (%s), set aside", key, errors[0])
             return "rejected", None
         body = json.dumps(report, allow_nan=False).encode()
+        self._deadline.start(self.deadline_s)
         try:
             # the answer's body is never read: a 50 MB reply costs nothing
             with client.stream(
@@ -305,9 +322,11 @@ class HttpDelivery:
             ) as r:
                 status, headers = r.status_code, r.headers
         except httpx.HTTPError as exc:
+            if _acknowledged(self._deadline.status):  # the rest of the answer never came
+                return "sent", None
             self.last_error = f"{type(exc).__name__}: {exc}"
             return "down", None
-        if 200 <= status < 300 or status == DUPLICATE:
+        if _acknowledged(status):
             return "sent", None
         self.last_error = f"HTTP {status}"
         if 300 <= status < 400:
@@ -338,7 +357,7 @@ class HttpDelivery:
             time.sleep(0.05)
         self._stop.set()
         self._wake.set()
-        self._thread.join(timeout=self.timeout_s + 1.0)
+        self._thread.join(timeout=self.deadline_s + 1.0)  # the exchange under way ends by then
         self.lost = self.outbox.persist()
         if self.lost:
             self._note(
@@ -358,6 +377,17 @@ class HttpDelivery:
             "lost": self.lost,
             "warnings": self.warnings,
         }
+
+
+def _acknowledged(status: int | None) -> bool:
+    """Whether an answer of ``status`` takes the report: 2xx, or 409 (it has it already).
+
+    Examples
+    --------
+    >>> [_acknowledged(s) for s in (200, 204, 409, 302, 503, None)]
+    [True, True, True, False, False, False]
+    """
+    return status is not None and (200 <= status < 300 or status == DUPLICATE)
 
 
 def _retry_after(headers: Any) -> float | None:
