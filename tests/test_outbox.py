@@ -906,6 +906,7 @@ def test_reports_left_for_another_url_are_found(tmp_path: Path) -> None:
     older = Outbox(root / "b")  # an outbox from before the URL was recorded
     older.put(_report(2, 15))
     Outbox(root / "c")  # empty: nothing to say
+    (root / "c" / "1abc.json").write_text("{}")  # not a report of the outbox's
     here = Outbox(root / "d")
     here.put(_report(3, 16))
     assert stranded_outboxes(here.folder, root) == [
