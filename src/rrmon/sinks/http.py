@@ -176,14 +176,14 @@ class HttpDelivery:
         clock: Clock | None = None,
         deadline_s: float = DEADLINE_S,
     ) -> None:
-        self.url = check_report_url(url)
-        self.outbox = outbox
-        outbox.claim(self.url)  # which URL its reports are for, should the next one differ
-        check_token(token)
-        self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
-        self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s
         from rrmon.sinks.exchange import Deadline
 
+        self.url = check_report_url(url)
+        self.outbox = outbox
+        check_token(token)
+        outbox.claim(self.url)  # which URL its reports are for, should the next one differ
+        self._headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+        self.timeout_s, self.backoff_s, self.flush_s = timeout_s, backoff_s, flush_s
         self.deadline_s = deadline_s
         self._deadline = Deadline()  # the exchange under way (the sender's, one at a time)
         self.clock = clock if clock is not None else WallClock()
