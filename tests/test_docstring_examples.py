@@ -29,6 +29,8 @@ STAGES = (
     "rrmon.motion.platform",
     "rrmon.sinks.casualty",
     "rrmon.sinks.http",
+    "rrmon.sinks.foxglove",
+    "rrmon.sinks.exchange",
     "rrmon.sources.platform",
     "rrmon.frames",
     "rrmon.commands.summary",

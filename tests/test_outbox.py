@@ -50,9 +50,11 @@ class Endpoint:
     ``script`` gives the behaviour of successive requests (then ``ok``): ``drop`` closes
     the connection unanswered, ``delay`` stores the report but answers after the client
     gave up, ``refuse`` answers 503 with Retry-After, ``hold`` stores it and answers
-    only when ``release`` is set. ``stored`` keeps each idempotency key once, as a
-    server that honours the key would; ``received`` every try, ``arrivals`` the time
-    (``now``) of each, ``bodies`` the report each carried.
+    only when ``release`` is set, ``drip200`` stores it and answers a byte every 50 ms
+    (its status line, then a header without end), ``drip503`` the same with a 503 and
+    not stored, ``crawl200`` stores it and drips a byte every 200 ms. ``stored`` keeps
+    each idempotency key once, as a server that honours the key would; ``received`` every
+    try, ``arrivals`` the time (``now``) of each, ``bodies`` the report each carried.
     """
 
     def __init__(
@@ -110,8 +112,14 @@ class Endpoint:
                     self.send_header("Retry-After", "0.2")
                     self.end_headers()
                     return
+                if act == "drip503":
+                    self._drip(503, 0.05)
+                    return
                 with outer.lock:
                     outer.stored.setdefault(key, json.loads(body))
+                if act in ("drip200", "crawl200"):
+                    self._drip(200, 0.05 if act == "drip200" else 0.2)
+                    return
                 if act == "delay":
                     time.sleep(1.0)  # the client's time-out is 0.3 s
                 if act == "hold":
@@ -133,6 +141,19 @@ class Endpoint:
                     return
                 self.send_response(200)
                 self.end_headers()
+
+            def _drip(self, status: int, every_s: float) -> None:
+                """A byte every ``every_s``: each read returns in time, the answer never
+                ends (a slow-drip server); until the client goes or ``release``."""
+                answer = f"HTTP/1.1 {status} Slow\r\nX-Drip: ".encode() + b"x" * 100_000
+                self.close_connection = True
+                try:
+                    for i in range(len(answer)):
+                        self.wfile.write(answer[i : i + 1])
+                        if outer.release.wait(every_s):
+                            return
+                except OSError:  # the client gave up on it
+                    pass
 
         self.server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
         self.server.daemon_threads = True
@@ -820,3 +841,141 @@ def test_new_mission_without_a_report_or_board_is_a_usage_error(tmp_path: Path) 
     cmd = [sys.executable, "-m", "rrmon", "monitor", str(video), "--new-mission"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "--new-mission applies to" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("mode", "warned"), [(0o644, True), (0o640, True), (0o600, False)], ids=["644", "640", "600"]
+)
+def test_a_token_file_others_can_read_is_warned_of(tmp_path: Path, mode: int, warned: bool):
+    """Issue 33, low items: a world-readable token file was taken silently. It is still
+    taken (the token works; a field user is not stopped), with a warning as ssh gives."""
+    from rrmon.sinks.http import token_file_notice
+
+    token = tmp_path / "my token"
+    token.write_text(TOKEN + "\n")
+    token.chmod(mode)
+    notice = token_file_notice(token, "--board-token-file")
+    assert (notice is not None) == warned and read_token(token) == TOKEN
+    if warned:
+        assert notice == (
+            f"--board-token-file {token}: other users can read this token "
+            f"(mode {mode:04o}); chmod 600 '{token}'"
+        )
+    assert token_file_notice(tmp_path / "missing") is None  # read_token says what is wrong
+    assert token_file_notice(Path("/dev/null")) is None  # not a file that keeps a secret
+
+
+def test_monitor_warns_of_token_files_others_can_read(
+    tmp_path: Path, endpoints: list[Endpoint], monkeypatch, capsys
+) -> None:
+    """Both token files, 0644: one line each on stderr and in the report's warnings."""
+    from test_faults_input import run_main
+    from test_live_data import ROI, breathing_frames, write_mp4
+
+    video = write_mp4(tmp_path / "v.mp4", breathing_frames(20.0))
+    ep = Endpoint()
+    endpoints.append(ep)
+    token = tmp_path / "token"
+    token.write_text(TOKEN + "\n")
+    token.chmod(0o644)
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    args = ["monitor", str(video), "--roi", ROI, "-q", "--json", str(tmp_path / "r.json")]
+    args += ["--report-url", ep.url, "--report-token-file", str(token)]
+    args += ["--report-outbox", str(tmp_path / "outbox"), "--location", "48.1,11.5"]
+    args += ["--board", "0", "--board-token-file", str(token)]
+    code, _out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 0, err
+    for option in ("--report-token-file", "--board-token-file"):
+        line = f"{option} {token}: other users can read this token (mode 0644)"
+        assert [x for x in err.splitlines() if line in x] == [f"warning: {line}; chmod 600 {token}"]
+        warnings = json.loads((tmp_path / "r.json").read_text())["warnings"]
+        assert f"{line}; chmod 600 {token}" in warnings
+
+
+def test_reports_left_for_another_url_are_found(tmp_path: Path) -> None:
+    """Issue 33, low items: fixing a --report-url typo left the old URL's reports in its
+    own outbox folder, unsent, without a word."""
+    from rrmon.sinks.outbox import stranded_outboxes
+
+    root = tmp_path / "outbox"
+    typo = _delivery("http://127.0.0.1:9/typo", root / "a", flush_s=0.0)
+    typo.close()
+    for rr in (12, 13, 14):
+        typo.outbox.put(_report(1, rr))
+    typo.outbox.done(typo.outbox.waiting()[0])  # sent: no longer counted
+    older = Outbox(root / "b")  # an outbox from before the URL was recorded
+    older.put(_report(2, 15))
+    Outbox(root / "c")  # empty: nothing to say
+    (root / "c" / "1abc.json").write_text("{}")  # not a report of the outbox's
+    here = Outbox(root / "d")
+    here.put(_report(3, 16))
+    assert stranded_outboxes(here.folder, root) == [
+        (root / "a", 2, "http://127.0.0.1:9/typo"),
+        (root / "b", 1, None),
+    ]
+    assert stranded_outboxes(root / "a", root)[0][0] == root / "b"
+    assert stranded_outboxes(here.folder, tmp_path / "none") == []
+
+
+def test_monitor_says_where_another_urls_reports_wait(
+    tmp_path: Path, endpoints: list[Endpoint], monkeypatch, capsys
+) -> None:
+    from test_faults_input import run_main
+    from test_live_data import ROI, breathing_frames, write_mp4
+
+    from rrmon.sinks.outbox import default_outbox
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    typo = _delivery("http://127.0.0.1:9/typo", default_outbox("http://127.0.0.1:9/typo"))
+    typo.close()
+    for rr in (12, 13):
+        typo.outbox.put(_report(1, rr))
+    video = write_mp4(tmp_path / "v.mp4", breathing_frames(20.0))
+    ep = Endpoint()
+    endpoints.append(ep)
+    (tmp_path / "token").write_text(TOKEN)
+    (tmp_path / "token").chmod(0o600)
+    args = ["monitor", str(video), "--roi", ROI, "-q", "--location", "48.1,11.5"]
+    args += ["--report-url", ep.url, "--report-token-file", str(tmp_path / "token")]
+    code, out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 0, err
+    folder = typo.outbox.folder
+    said = [line for line in out.splitlines() if "wait unsent" in line]
+    assert said == [
+        f"casualty reports: 2 for http://127.0.0.1:9/typo wait unsent in {folder}: add "
+        f"--report-outbox {folder} to send them to this --report-url, or remove that folder"
+    ]
+    assert ep.received == []  # they are not sent to the new URL unasked
+
+
+@pytest.mark.parametrize(
+    ("script", "tries", "stored"),
+    [
+        (["drip200"], 1, 1),  # its status line said 200 in time: acknowledged, sent once
+        (["drip503"], 2, 1),  # it said 503: tried again, as any 503
+        (["crawl200"], 2, 1),  # too slow to say even that: tried again, the same key
+    ],
+    ids=["200-in-time", "503", "too-slow"],
+)
+def test_a_dripped_answer_does_not_hold_the_sender(
+    tmp_path: Path, endpoints: list[Endpoint], script: list[str], tries: int, stored: int
+) -> None:
+    """Issue 33, low items: an endpoint that dripped its answer a byte a second held the
+    sender for over 70 s (no read ever timed out), and the report was sent again by the
+    next session though its answer had begun "HTTP/1.1 200". The whole exchange has a
+    deadline (here 1 s); a 2xx status line that arrived within it acknowledges the report."""
+    ep = Endpoint(script)
+    endpoints.append(ep)
+    http = _delivery(ep.url, tmp_path / "outbox", deadline_s=1.0, flush_s=0.0)
+    start = time.monotonic()
+    try:
+        http.send(_report(1, 12))
+        _wait_for(lambda: http.sent == 1, 5.0, "the report acknowledged")
+    finally:
+        http.close()
+    assert time.monotonic() - start < 4.0  # a deadline and a back-off, not the drip's end
+    assert len(ep.received) == tries and len(ep.stored) == stored
+    again = _delivery(ep.url, tmp_path / "outbox", flush_s=0.0)  # the next session
+    time.sleep(0.3)
+    again.close()
+    assert len(ep.received) == tries and again.sent == 0  # nothing left to send
