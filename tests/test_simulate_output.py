@@ -78,3 +78,13 @@ def test_the_output_may_not_be_an_input(tmp_path, monkeypatch) -> None:
     link.symlink_to(photo)
     assert _run(monkeypatch, str(link), "--person", str(photo), "--duration", "1") == 2
     assert photo.read_bytes() == _asset("bus.jpg").read_bytes()
+
+
+def test_a_bad_option_says_so_before_any_word_of_replacing(tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "v.mp4"
+    simulate(Scenario(seed=1, **KW), out)
+    before = out.read_bytes(), out.with_suffix(".json").read_bytes()
+    code = _run(monkeypatch, str(out), "--robot-motion", "trot", "--gait", "gallop")
+    err = capsys.readouterr().err
+    assert code == 2 and "--gait" in err and "replacing" not in err
+    assert (out.read_bytes(), out.with_suffix(".json").read_bytes()) == before

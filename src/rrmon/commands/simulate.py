@@ -351,9 +351,9 @@ def _write_video(scenario: Scenario, out: Path, inputs: list[str | None], n: int
     if out.suffix.lower() != ".mp4":
         raise UsageError(f"OUT must end in .mp4, got {out}")
     sidecar = out.with_suffix(".json")
+    cam = scenario.validated().resolved_camera()  # a bad option before "replacing …"
     _warn(check_destinations(inputs, Outputs(files={"OUT": out, "OUT's truth": sidecar})))
     before = _state([out, sidecar])
-    cam = scenario.validated().resolved_camera()
     what = f"rendering {out.name} ({scenario.duration_s:g} s, {cam.width}x{cam.height}@{cam.fps:g})"
     try:
         with _rendering(what, [out]):
