@@ -351,7 +351,7 @@ def test_fps_out_of_range_is_a_usage_error(media, monkeypatch, capsys) -> None:
         monkeypatch, capsys, "analyze", str(media["mp4"]), "--roi", ROI, "--fps", "0"
     )
     assert code == 2, err
-    assert "--fps" in err and "greater than or equal to 0.5" in err
+    assert "--fps" in err and "0 is not in the range 0.5<=x<=1000" in err
 
 
 @pytest.mark.parametrize(
