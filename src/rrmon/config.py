@@ -33,6 +33,9 @@ class Modality(StrEnum):
 
 
 PLATFORMS = ("generic", "spot", "vision60", "husky", "dtc")
+# settings shipped beside the profiles that --config names instead of a file: ``paper``,
+# the paper's own method for reproducing its tables (profiles/paper.yaml)
+OVERLAYS = ("paper",)
 AUTO = "auto"  # --modality auto: choose by the brightness rule (paper §III-A)
 MODALITY_CHOICES = (AUTO, *(m.value for m in Modality))
 
@@ -188,6 +191,12 @@ class SqiConfig(_Strict):
     )
     min_coverage: float = Field(
         default=0.5, ge=0.0, le=1.0, description="0 = paper only; see rrmon.signal.sqi.coverage"
+    )
+    gates: Literal["rrmon", "paper"] = Field(
+        default="rrmon",
+        description="paper = a window is judged by the paper's gates alone (Table III's SQI, "
+        "flatness and prominence); rrmon's own window gates (noise_floor, below_band, "
+        "slower_motion, displacement_noise) are skipped; --config paper sets it",
     )
 
 
@@ -545,7 +554,11 @@ def load_profile(
     text = resources.files("rrmon.profiles").joinpath(f"{platform}.yaml").read_text()
     data = _read_yaml(text, f"profile {platform}")
     origin = f"profile {platform}"
-    if config_file is not None:
+    if config_file is not None and not Path(config_file).exists() and str(config_file) in OVERLAYS:
+        text = resources.files("rrmon.profiles").joinpath(f"{config_file}.yaml").read_text()
+        data = _deep_merge(data, _read_yaml(text, f"--config {config_file}"))
+        origin = f"profile {platform} with --config {config_file}"
+    elif config_file is not None:
         path = Path(config_file)
         if not path.is_file():
             raise ConfigError(f"{path}: configuration file not found")

@@ -49,6 +49,7 @@ class WindowMethod:
     ego: EgoMotionConfig = EgoMotionConfig()
     modality: str = ""
     error_model: ErrorModel | None = None
+    gates: str = "rrmon"  # "paper": the paper's window gates alone (SqiConfig.gates)
 
     @property
     def settle_s(self) -> float:
@@ -90,6 +91,7 @@ class WindowMethod:
             ego=profile.ego,
             modality=str(modality),
             error_model=load_error_model(),
+            gates=q.gates,
         )
 
 

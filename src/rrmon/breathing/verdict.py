@@ -171,7 +171,7 @@ def judge_measure(
     (paper Eq. (1), or by periodicity) are judged (``judge``); an accepted rate must
     then stand above the noise floor, be no harmonic of breathing below the band
     (``rrmon.signal.rate.below_band``) and outweigh any slower motion
-    (``rrmon.signal.rate.slower_dominant``).
+    (``rrmon.signal.rate.slower_dominant``), unless ``method.gates`` is ``paper``.
     """
     n = amp.t.size
     filt = bandpass(raw, fs, method.band_bpm, method.filter_order)[-n:]
@@ -188,6 +188,8 @@ def judge_measure(
         )
         move = dataclasses.replace(move, explained=share)
     v = judge(filt[:, top], fs, method, previous_rr)
+    if method.gates == "paper":  # the paper's gates alone (SqiConfig.gates)
+        return v, move
     if v.accepted:
         # a periodicity with less in-band power than noise alone puts there
         snr = signal_to_noise(amp, method.top_k)

@@ -302,6 +302,7 @@ def judge_measures(
     v = verdicts[measure]
     if (
         measure == INTENSITY
+        and method.gates != "paper"
         and v.accepted
         and MOTION in measures
         and displacement_would_show(limits.get(MOTION), method.breathing)
