@@ -20,6 +20,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from supervision import ByteTrack, Detections
 
 from rrmon.config import PoseConfig
 from rrmon.pose.roi import box_iou
@@ -36,8 +37,6 @@ class Identities:
     def __init__(self, cfg: PoseConfig) -> None:
         with warnings.catch_warnings():  # supervision's deprecation notice (module docstring)
             warnings.simplefilter("ignore")
-            from supervision import ByteTrack, Detections
-
             self._tracker = ByteTrack(
                 track_activation_threshold=cfg.min_person_conf,
                 lost_track_buffer=TRACK_BUFFER,
@@ -47,7 +46,6 @@ class Identities:
         # a new track starts at the person threshold, as ultralytics' new_track_thresh
         # (supervision's default adds 0.1 to it)
         self._tracker.det_thresh = cfg.min_person_conf
-        self._detections = Detections
         self._identity: dict[int, int] = {}  # ByteTrack's track id → the person's identity
         self._last_box: dict[int, tuple[float, ...]] = {}  # identity → where last seen
         self._next = 1
@@ -74,7 +72,7 @@ class Identities:
         boxes = np.array([p.box for p in people], dtype=np.float64).reshape(-1, 4)
         scores = np.array([p.score for p in people], dtype=np.float64)
         out = self._tracker.update_with_detections(
-            self._detections(xyxy=boxes, confidence=scores, data={"index": np.arange(len(people))})
+            Detections(xyxy=boxes, confidence=scores, data={"index": np.arange(len(people))})
         )
         ids: list[int | None] = [None] * len(people)
         if not len(out):

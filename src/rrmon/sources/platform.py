@@ -145,15 +145,16 @@ class ValueFilter:
         self.kind, self.rates = kind, rates
         self.dropped = 0
         self.worst: tuple[float, str] | None = None
+        # the bound of each quantity ``take`` is given, in its order (once, not per sample)
+        self.bounds = [(MAX_RATE_RADPS, "rad/s")] if kind == IMU else [(MAX_SPEED_MPS, "m/s")]
+        if kind != IMU and rates:
+            self.bounds.append((MAX_RATE_RADPS, "rad/s"))
 
     def take(self, *values: tuple[float, float, float]) -> bool:
         """Whether a sample of ``values`` goes on: an Imu's angular velocity, or an
         Odometry's linear and angular velocity (the angular one checked where ``rates``)."""
-        bounds = [(MAX_RATE_RADPS, "rad/s")] if self.kind == IMU else [(MAX_SPEED_MPS, "m/s")]
-        if self.kind != IMU and self.rates:
-            bounds.append((MAX_RATE_RADPS, "rad/s"))
         bad = False
-        for xyz, (bound, unit) in zip(values, bounds, strict=False):
+        for xyz, (bound, unit) in zip(values, self.bounds, strict=False):
             for v in xyz:
                 if math.isfinite(v) and abs(v) <= bound:
                     continue
@@ -167,9 +168,7 @@ class ValueFilter:
         """What was dropped, for the report's warnings; None when nothing was."""
         if not self.dropped:
             return None
-        limits = f"{MAX_RATE_RADPS:g} rad/s" if self.kind == IMU else f"{MAX_SPEED_MPS:g} m/s"
-        if self.kind != IMU and self.rates:
-            limits += f" or {MAX_RATE_RADPS:g} rad/s"
+        limits = " or ".join(f"{bound:g} {unit}" for bound, unit in self.bounds)
         worst = f"; up to {self.worst[0]:.3g} {self.worst[1]}" if self.worst else ""
         return (
             f"{option} {topic}: {self.dropped} samples no robot can measure (beyond {limits}, "
