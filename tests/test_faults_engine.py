@@ -162,6 +162,14 @@ def test_frames_that_are_all_nan_are_dropped_not_fatal() -> None:
     assert report["status"] in ("too_short", "no_reliable_signal")
 
 
+def empty_room(t: float) -> ArrayFrame:
+    """The room behind the subject: a wall lit from the side, with sensor noise."""
+    rng = np.random.default_rng(int(t * 100))
+    wall = np.repeat(np.linspace(60.0, 200.0, W)[None, :], H, axis=0) + rng.normal(0, 1, (H, W))
+    img = np.clip(wall, 0, 255).astype(np.uint8)
+    return ArrayFrame(t, np.dstack([img, img, img]))
+
+
 def test_subject_leaving_the_view_rejects_the_windows_after() -> None:
     pose = ScriptedPose([person()])
     engine = Engine(PROFILE, Modality.RGB, pose=pose)
@@ -169,7 +177,8 @@ def test_subject_leaving_the_view_rejects_the_windows_after() -> None:
     def walking_out():
         for f in frames(60.0):
             if f.t >= 22.0:
-                pose.people = []  # walked out: detection at ~23 s finds nobody
+                pose.people = []  # walked out: detection at ~23 s finds nobody,
+                f = empty_room(f.t)  # and the view shows the wall where they stood
             yield f
 
     log = run(walking_out(), engine)
@@ -181,6 +190,26 @@ def test_subject_leaving_the_view_rejects_the_windows_after() -> None:
     assert after and all(not w["accepted"] and w["reason"] == "subject_lost" for w in after)
     assert any("left the view" in w for w in report["warnings"])
     assert report["rr_bpm"] == pytest.approx(15.0, abs=0.5)  # from the windows before
+    assert report["pose"]["misses_kept"] == 0
+
+
+def test_a_person_the_detector_misses_but_the_view_still_shows_is_not_lost() -> None:
+    """A thermal or far subject the pose model finds only now and then: the misses are
+    the detector's, the scene at their place is unchanged (``rrmon.pose.appearance``)."""
+    pose = ScriptedPose([person()])
+    engine = Engine(PROFILE, Modality.RGB, pose=pose)
+
+    def flickering_detector():
+        for f in frames(60.0):
+            pose.people = [person()] if f.t < 8.0 else []  # found early, then never again
+            yield f
+
+    report = report_of(engine, run(flickering_detector(), engine))
+    assert not any("left the view" in w for w in report["warnings"])
+    assert "subject_lost" not in {w["reason"] for w in report["windows"]}
+    assert report["pose"]["misses_kept"] >= 40  # one per second after 8 s
+    assert all(w["accepted"] for w in report["windows"])
+    assert report["rr_bpm"] == pytest.approx(15.0, abs=0.5)
 
 
 def test_several_people_the_largest_box_times_confidence_is_the_subject() -> None:

@@ -97,8 +97,11 @@ def test_identities_persist_through_small_moves_a_crossing_and_leaving_and_retur
     pose = Timeline(where)
     seen: list[dict[int, float]] = []
     engine = Engine(ALL, Modality.RGB, pose=pose)
+    wall = np.random.default_rng(7).uniform(60, 190, (H, W)).astype(np.uint8)
     for t, img in scene(40.0):
         pose.t = t
+        if 24.0 <= t < 30.0:  # where c stood (x 120–138 by then), the view shows the wall
+            img[15:85, 110:148] = wall[15:85, 110:148]
         engine.push(ArrayFrame(t, np.repeat(img[..., None], 3, axis=2)))
         seen.append(ids_by_place(engine))
     first, last = seen[80], seen[-1]  # 8 s: after the discarded start and the first passes
@@ -111,6 +114,21 @@ def test_identities_persist_through_small_moves_a_crossing_and_leaving_and_retur
     assert set(last) == {a_id, b_id, c_id}  # c came back as c, not as a fourth person
     c = next(s for s in engine.tracker.subjects() if s.track_id == c_id)
     assert c.absent and 24.0 <= c.absent[0][0] <= 27.0  # the absence was noticed
+
+
+def test_a_person_the_detector_misses_while_the_view_still_shows_them_is_not_absent() -> None:
+    """Pose drops the third person for six seconds, but nothing in the frame changed:
+    the misses are the detector's (``rrmon.pose.appearance``), not a departure."""
+
+    def where(t: float):
+        people = [(20 + 100 * i, 60, 30, 0.9) for i in RATES]
+        return people if not 24.0 <= t < 30.0 else people[:2]
+
+    engine, log = drive(Timeline(where), 40.0)
+    report = build_report(engine, log, input_name="x", modality_reason="test")
+    third = max(engine.tracker.subjects(), key=lambda s: s.roi[0])
+    assert not third.absent and third.record.misses_kept >= 3
+    assert not any("left the view" in w for w in report["warnings"])
 
 
 def test_each_person_gets_their_own_rate_and_the_report_lists_everyone() -> None:

@@ -99,7 +99,9 @@ def build_report(
         **minute_fields(own, engine.profile.rate.ok_tolerance_bpm),
         **hr_fields(engine, own, subject.track_id if subject is not None else None),
         "events": [e.to_dict() for e in own.events],
-        "phases": phases(windows, events=own.events),
+        "phases": phases(
+            windows, events=own.events, ok_tolerance_bpm=engine.profile.rate.ok_tolerance_bpm
+        ),
         "valid_window_fraction": round(own.valid_fraction, 4),
         "modality": str(engine.modality),
         "modality_reason": modality_reason,
@@ -120,6 +122,8 @@ def build_report(
             "subject": rec.subject or None,
             "keypoint_conf": rec.keypoint_conf,
             "failure": rec.failure.detail if rec.failure else None,
+            # missed re-detections of a person the view still showed (rrmon.pose.appearance)
+            "misses_kept": rec.misses_kept,
         },
         "windows": [w.to_dict() for w in windows],
         "method": {
@@ -209,7 +213,11 @@ def person_report(
         **minute,
         **(heart_rate_fields(log.pulse_windows(subject.track_id)) if hr else {}),
         "events": [e.to_dict() for e in log.events],
-        "phases": phases(log.windows, events=log.events),
+        "phases": phases(
+            log.windows,
+            events=log.events,
+            ok_tolerance_bpm=2.0 if tolerance_bpm is None else tolerance_bpm,
+        ),
         "valid_window_fraction": round(log.valid_fraction, 4),
         "windows": [w.to_dict() for w in log.windows],
     }

@@ -20,6 +20,7 @@ from rrmon.frames import Box, Channel, Frame
 from rrmon.motion.map import (
     MotionMap,
 )
+from rrmon.pose.appearance import Appearance, snapshot, unchanged
 from rrmon.pose.passes import UPRIGHT
 from rrmon.pose.roi import ChestRoi, RoiFailure, box_iou
 from rrmon.pose.types import KEYPOINTS, Person
@@ -60,6 +61,7 @@ class PoseRecord:
     pose_pass: str = ""  # the detection pass that found the subject (rrmon.pose.passes)
     motion: MotionMap | None = field(default=None, repr=False)
     failure: RoiFailure | None = None
+    misses_kept: int = 0  # missed detections the unchanged view overruled (``Subject.missed``)
     frame_rgb: np.ndarray | None = field(default=None, repr=False)
     person: Person | None = field(default=None, repr=False)
     people: list[Person] = field(default_factory=list, repr=False)  # all in frame_rgb
@@ -116,6 +118,7 @@ class Subject:
         self.roi_since: float | None = None  # when the first chest ROI was set
         self.absent: list[list[float]] = []  # [start, end] with end = inf while absent
         self.misses: list[float] = []  # times of consecutive failed re-detections
+        self.appearance: Appearance | None = None  # the person's box when pose last found them
         self._grid: BlockGrid | None = None
         self._background: BlockGrid | None = None  # fixed from the first ROI on
         self._background_ok: np.ndarray | None = None  # its blocks clear of the subject
@@ -260,9 +263,14 @@ class Subject:
         t: float,
         move_iou: float,
         force: bool = False,
+        frame: Frame | None = None,
     ) -> None:
-        """A detection placed the subject: the ROI moves only when they really have."""
+        """A detection placed the subject: the ROI moves only when they really have.
+        ``frame`` (the frame pose looked at) keeps how the person's box looks, for
+        ``missed`` to compare with (``rrmon.pose.appearance``)."""
         self.seen(t)
+        if frame is not None:
+            self.appearance = snapshot(frame, person.box)
         if force or self.roi is None or box_iou(self.roi, roi.box) < move_iou:
             self.record.found(person, roi, rgb, how, pose_pass)
             self.px_per_m = roi.px_per_m
@@ -270,8 +278,17 @@ class Subject:
             box = tuple(int(round(v)) for v in person.box)
             self.set_roi(roi.box, t, person_box=box)
 
-    def missed(self, t: float) -> bool:
-        """Count a failed re-detection at ``t``; True when it confirms a departure."""
+    def missed(self, t: float, frame: Frame | None = None) -> bool:
+        """Count a failed re-detection at ``t``; True when it confirms a departure.
+
+        Where ``frame`` still shows the person's box as pose last saw it
+        (``rrmon.pose.appearance.unchanged``), the detector missed a person who stayed:
+        no miss is counted, and those before it are no longer consecutive.
+        """
+        if frame is not None and unchanged(self.appearance, frame):
+            self.misses = []
+            self.record.misses_kept += 1
+            return False
         self.misses.append(t)
         if len(self.misses) < LOST_AFTER:
             return False

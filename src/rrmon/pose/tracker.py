@@ -257,14 +257,14 @@ class Tracker:
         rec.inferences += outcome.inferences
         person, how, roi = outcome.person, outcome.how, outcome.roi
         if self._identities is not None:
-            person, roi = self._everyone(outcome, rgb, frame.shape, t)
+            person, roi = self._everyone(outcome, rgb, frame, t)
         interval = self.cfg.redetect_s if self.cfg.redetect_s > 0 else math.inf
         self._next_detect = t + (interval if subject.roi is not None else min(interval, RETRY_S))
         if person is None:
             if subject.roi is not None and not subject.gone and not mapped:
                 # the motion map's subject was never seen by pose: no miss to count
                 self._next_detect = t + min(interval, RETRY_S)
-                if subject.missed(t):
+                if subject.missed(t, frame):
                     self._warn(f"subject left the view at t={subject.absent[-1][0]:.1f} s")
             if rec.failure is None and subject.roi is None:
                 rec.failure = RoiFailure("pose_detection", "no person detected")
@@ -280,7 +280,7 @@ class Tracker:
         self._last_pass = outcome.pass_name
         subject.found(
             person, roi, rgb, how, label or outcome.pass_name, outcome.people, t,
-            self.cfg.roi_move_iou, force=mapped,
+            self.cfg.roi_move_iou, force=mapped, frame=frame,
         )  # fmt: skip
         subject.confirmed = subject.confirmed or persists
 
@@ -296,7 +296,7 @@ class Tracker:
         return np.clip(total / len(self._recent) + 0.5, 0, 255).astype(np.uint8)
 
     def _everyone(
-        self, outcome: PassOutcome, rgb: np.ndarray, shape: tuple[int, int], t: float
+        self, outcome: PassOutcome, rgb: np.ndarray, frame: Frame, t: float
     ) -> tuple[Person | None, ChestRoi | RoiFailure]:
         """Identities for everyone the pass found (``pose.people: all``); the primary's.
 
@@ -306,6 +306,7 @@ class Tracker:
         Returns the primary's person and ROI for the single-subject logic.
         """
         assert self._identities is not None and self.subject is not None
+        shape = frame.shape
         people = sorted(outcome.people, key=lambda p: -p.area * p.score)[: self.cfg.max_people]
         ids = self._identities.assign(people)
         primary = self.subject
@@ -334,9 +335,14 @@ class Tracker:
             if isinstance(got, ChestRoi):
                 other.misses = []
                 other.found(p, got, rgb, "tracked identity", outcome.pass_name, people, t,
-                            self.cfg.roi_move_iou)  # fmt: skip
+                            self.cfg.roi_move_iou, frame=frame)  # fmt: skip
         for pid, other in self.others.items():
-            if pid not in seen and other.roi is not None and not other.gone and other.missed(t):
+            if (
+                pid not in seen
+                and other.roi is not None
+                and not other.gone
+                and other.missed(t, frame)
+            ):
                 self._warn(f"person {pid} left the view at t={other.absent[-1][0]:.1f} s")
         if primary.track_id is None:
             return outcome.person, outcome.roi
