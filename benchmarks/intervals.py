@@ -66,7 +66,12 @@ from motion import cases as motion_cases  # noqa: E402
 from motion import video as motion_video  # noqa: E402
 
 from rrmon.breathing import uncertainty as U  # noqa: E402
-from rrmon.breathing.aggregate import UNSEEN_BPM, aggregate_ci, window_minute_rate  # noqa: E402
+from rrmon.breathing.aggregate import (  # noqa: E402
+    UNSEEN_BPM,
+    aggregate_ci,
+    phases,
+    window_minute_rate,
+)
 from rrmon.breathing.method import NEIGHBOURS  # noqa: E402
 from rrmon.breathing.presence import Event  # noqa: E402
 from rrmon.breathing.result import WindowResult  # noqa: E402
@@ -445,6 +450,41 @@ def session_table(sessions: list[dict]) -> list[str]:
     return lines
 
 
+def phase_rows(session: dict, row: dict, tolerance_bpm: float = 2.0) -> list[dict]:
+    """The row's phases (``rrmon.breathing.aggregate.phases`` over its windows with their
+    re-evaluated intervals), each against the mean true rate over its breathing seconds;
+    none where the subject does not breathe."""
+    if not breathes(row):
+        return []
+    windows, events = rebuilt(row, [w["ci"] for w in session["win"]])
+    rate = row["truth"]["truth"]["rate_bpm"]
+    out = []
+    for p in phases(windows, events=events, ok_tolerance_bpm=tolerance_bpm):
+        seg = [r for r in rate[int(p["start_s"]) : int(np.ceil(p["end_s"]))] if r > 0]
+        if not seg or p["rr_bpm"] is None:
+            continue
+        err = abs(p["rr_bpm"] - float(np.mean(seg)))
+        out.append({"split": session["split"], "err": err, "ci": p["rr_ci_bpm"],
+                    "ok": p["status"] == "ok", "one": p["windows"] == 1})  # fmt: skip
+    return out
+
+
+def phase_table(rows: list[dict], sessions: list[dict]) -> list[str]:
+    """Coverage and status of the phases' intervals per split (``phase_rows``)."""
+    lines = ["| split | phases | covered | `ok` | `ok` more than 2 BPM off | of one window "
+             "(more than 2 BPM off) |", "|---|---|---|---|---|---|"]  # fmt: skip
+    every = [p for r, s in zip(rows, sessions, strict=True) for p in phase_rows(s, r)]
+    for split in (*SPLITS, "moving"):
+        sel = [p for p in every if p["split"] == split and p["ci"] is not None]
+        ok = [p for p in sel if p["ok"]]
+        one = [p for p in sel if p["one"]]
+        lines.append(
+            f"| {split} | {len(sel)} | {_cov(covered(sel))} | {len(ok)} | "
+            f"{sum(p['err'] > 2.0 for p in ok)} | {len(one)} ({sum(p['err'] > 2.0 for p in one)}) |"
+        )
+    return lines
+
+
 def uncertain_table(sessions: list[dict], tolerances: tuple[float, ...] = (2.0, 3.0)) -> list[str]:
     """Item 3, measured: the sessions with a rate whose subject breathes, ``ok`` before
     (every rate, the rule before item 3) and after (``ok`` only where the session's
@@ -605,6 +645,14 @@ def summarize(rows: list[dict], model: U.ErrorModel, meta: dict, path: list) -> 
         "away, `aggregate.UNSEEN_BPM`).",
         "",
         *session_table(sessions),
+        "",
+        "## Phases",
+        "",
+        "Each phase (a span of consistent breathing, `phases` in the report) against the mean "
+        "true rate over its breathing seconds; `ok` within 2 BPM and backed by two windows or "
+        "more (`aggregate.CONFIRMING_WINDOWS`).",
+        "",
+        *phase_table(rows, sessions),
         "",
         "## `ok` within tolerance, else `uncertain` (item 3)",
         "",

@@ -3,6 +3,8 @@ an apnea (issue 33, item 21)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -65,6 +67,33 @@ def test_a_hypopnea_is_breathing_and_cuts_nothing() -> None:
     windows = [_window(i, 15.0) for i in range(4)]
     got = phases(windows, events=[Event(1, "hypopnea", 10.0, 20.0, 0.5, 0.9)])
     assert [(p["start_s"], p["end_s"]) for p in got] == [(2.0, 32.0)]
+
+
+def _with_ci(w: WindowResult, ci: float) -> WindowResult:
+    return dataclasses.replace(w, rr_ci_bpm=ci)
+
+
+def test_every_phase_carries_an_interval_and_a_status() -> None:
+    # 2–32 s at 15 BPM (four windows, each ±0.8), then one window at 9 BPM (±0.8)
+    windows = [_with_ci(_window(i, 15.0 + 0.1 * i), 0.8) for i in range(4)]
+    windows.append(_with_ci(_window(4, 9.0), 0.8))
+    first, second = phases(windows)
+    # four windows over 30 s are two independent ones: 0.8 / √2, above their spread
+    assert first["rr_ci_bpm"] == 0.57 and first["status"] == "ok"
+    # one window: its own interval, but a lone window's rate is not yet confirmed
+    assert second["rr_ci_bpm"] == 0.8 and second["status"] == "uncertain"
+
+
+def test_a_phase_wider_than_the_tolerance_is_uncertain() -> None:
+    windows = [_with_ci(_window(i, 15.0), 3.5) for i in range(4)]  # 3.5 / √2 = 2.47
+    assert phases(windows)[0]["rr_ci_bpm"] == 2.47
+    assert phases(windows)[0]["status"] == "uncertain"  # the default 2 BPM
+    assert phases(windows, ok_tolerance_bpm=3.0)[0]["status"] == "ok"  # the DTC's 3 BPM
+
+
+def test_a_phase_without_window_intervals_has_none_and_is_uncertain() -> None:
+    (only,) = phases([_window(i, 15.0) for i in range(3)])
+    assert only["rr_ci_bpm"] is None and only["status"] == "uncertain"
 
 
 rates = st.one_of(st.none(), st.floats(6.0, 40.0))

@@ -84,3 +84,22 @@ def test_an_uncertain_rate_is_shown_with_its_interval(capsys: pytest.CaptureFixt
     print_summary({**_report(), "status": "uncertain", "rr_ci_bpm": 4.61})
     out = capsys.readouterr().out
     assert "RR: 16.7 ± 4.6 BPM   status: uncertain" in out
+
+
+def test_a_changed_rate_prints_each_phase_with_its_interval(capsys: pytest.CaptureFixture) -> None:
+    phases = [
+        {"start_s": 2.0, "end_s": 28.5, "rr_bpm": 16.7, "rr_ci_bpm": 0.62, "status": "ok",
+         "windows": 4},
+        {"start_s": 47.0, "end_s": 62.0, "rr_bpm": 8.9, "rr_ci_bpm": 0.9,
+         "status": "uncertain", "windows": 1},
+    ]  # fmt: skip
+    print_summary({**_report(), "status": "uncertain", "rr_ci_bpm": 4.61, "phases": phases})
+    out = capsys.readouterr().out
+    assert "  phase   2.0– 28.5 s: 16.7 ± 0.6 BPM (ok)" in out
+    assert "  phase  47.0– 62.0 s: 8.9 ± 0.9 BPM (uncertain)" in out
+
+
+def test_one_phase_is_the_session_and_is_not_printed_again(capsys: pytest.CaptureFixture) -> None:
+    one = [{"start_s": 2.0, "end_s": 62.0, "rr_bpm": 16.7, "rr_ci_bpm": 0.5, "status": "ok"}]
+    print_summary({**_report(), "phases": one})
+    assert "phase " not in capsys.readouterr().out

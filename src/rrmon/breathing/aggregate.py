@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rrmon.breathing.presence import ABSENT, UNKNOWN, Event
-from rrmon.breathing.uncertainty import covered, minute_ci, session_ci
+from rrmon.breathing.uncertainty import combine, covered, minute_ci, session_ci
 from rrmon.breathing.window import WindowResult
 from rrmon.signal.reasons import Reason
 
@@ -370,8 +370,14 @@ def _without(span: tuple[float, float], apneas: Sequence[tuple[float, float]]) -
     return pieces
 
 
+CONFIRMING_WINDOWS = 2  # a phase's rate is ok only when this many windows back it
+
+
 def phases(
-    windows: Sequence[WindowResult], tolerance: float = 0.15, events: Sequence[Event] = ()
+    windows: Sequence[WindowResult],
+    tolerance: float = 0.15,
+    events: Sequence[Event] = (),
+    ok_tolerance_bpm: float = 2.0,
 ) -> list[dict]:
     """Spans of consistent breathing, none overlapping another or an apnea (beyond the paper).
 
@@ -384,7 +390,17 @@ def phases(
     an apnea's edges (an apnea has no breaths, whatever a window over it says, as in
     ``minute_rate``), a span an apnea splits giving one phase per part. Each phase is
     ``{start_s, end_s, rr_bpm, windows}``: its run's SQI-weighted median rate and the
-    number of the run's windows over it; a span left with nothing is dropped.
+    number of the run's windows over it; a span left with nothing is dropped. Like every
+    rate, a phase's carries its 90 % half-width ``rr_ci_bpm``: its run's window intervals
+    combined (``rrmon.breathing.uncertainty.combine``: their typical interval over the
+    square root of the independent windows, never narrower than their spread), and a
+    ``status`` (``rate_status``: ``ok`` within ``ok_tolerance_bpm``, else ``uncertain``).
+    A phase covers its span by its own windows, so no unseen time widens it; but a phase
+    of one window is ``uncertain`` whatever its interval: its rate is not yet confirmed by
+    a second window (``CONFIRMING_WINDOWS``), and a lone window between phases is where a
+    harmonic the cross-window check had nothing to correct against shows (over one seed
+    of every simulator cell, 3 of 19 one-window phases were more than 2 BPM off, none of
+    35 longer ones).
 
     Examples
     --------
@@ -421,12 +437,25 @@ def phases(
     out: list[dict] = []
     for run, (start, end) in zip(runs, spans, strict=True):
         rr = aggregate_rr(run)
+        ci = combine(
+            rr,
+            [w.rr_bpm for w in run if w.rr_bpm is not None],
+            [w.sqi for w in run],
+            [w.rr_ci_bpm for w in run],
+            [(w.start_s, w.end_s) for w in run],
+        )
         for lo, hi in _without((start, end), apneas):
             out.append(
                 {
                     "start_s": round(lo, 3),
                     "end_s": round(hi, 3),
                     "rr_bpm": None if rr is None else round(rr, 2),
+                    "rr_ci_bpm": None if ci is None else round(ci, 2),
+                    "status": (
+                        rate_status(rr, ci, ok_tolerance_bpm)
+                        if len(run) >= CONFIRMING_WINDOWS
+                        else rate_status(rr, None, ok_tolerance_bpm)
+                    ),
                     "windows": sum(1 for w in run if w.start_s < hi and w.end_s > lo),
                 }
             )

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import typer
 
-from rrmon.commands.summary import console, print_breathing, print_reasons
+from rrmon.commands.summary import console, phase_line, print_breathing, print_reasons
 
 DEMO_VIDEO = "demo.mp4"
 DEMO_SCENARIO = {
@@ -86,8 +86,7 @@ def print_demo(report: dict, truth: dict) -> None:
         console.print(f"  window {span}  SQI {w['sqi']:.2f}  {verdict}")
     print_breathing(report)
     for p in report["phases"]:  # spans that overlap neither each other nor an apnea
-        rate = f"{p['rr_bpm']:.1f} BPM" if p["rr_bpm"] is not None else "no rate"
-        console.print(f"  phase {p['start_s']:5.1f}–{p['end_s']:5.1f} s: {rate}")
+        console.print(f"  {phase_line(p)}")
     print_reasons(w["reason"] for w in report["windows"] if not w["accepted"])
 
 

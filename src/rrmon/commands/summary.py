@@ -37,6 +37,9 @@ def print_summary(report: dict[str, Any], written: Sequence[Path] = ()) -> None:
     if "hr_status" in report:
         console.print(heart_rate_line(report), highlight=False)
     console.print(f"valid windows: {acc}/{n} ({100 * report['valid_window_fraction']:.0f} %)")
+    if len(report.get("phases") or []) > 1:  # the rate changed: each span's own rate
+        for p in report["phases"]:
+            console.print(f"  {phase_line(p)}", highlight=False)
     console.print(f"modality: {report['modality']} — {report['modality_reason']}")
     if report.get("failure_stage"):
         console.print(f"failure stage: {report['failure_stage']}")
@@ -88,6 +91,20 @@ def _rate(rr: float | None, ci: float | None = None, status: str = "ok") -> str:
         return "[bold yellow]no rate[/]"
     style = "bold green" if status == "ok" else "bold yellow"
     return f"[{style}]{rr:.1f}{'' if ci is None else f' ± {ci:.1f}'} BPM[/]"
+
+
+def phase_line(phase: dict[str, Any]) -> str:
+    """One phase of ``phases`` (a span of consistent breathing) with its interval and
+    status, for a person to read.
+
+    >>> phase_line({"start_s": 2.0, "end_s": 28.5, "rr_bpm": 16.7, "rr_ci_bpm": 0.62,
+    ...             "status": "ok"})
+    'phase   2.0– 28.5 s: [bold green]16.7 ± 0.6 BPM[/] (ok)'
+    """
+    rr, status = phase.get("rr_bpm"), phase.get("status")
+    rate = _rate(rr, phase.get("rr_ci_bpm"), status or "ok") if rr is not None else "no rate"
+    span = f"{phase['start_s']:5.1f}–{phase['end_s']:5.1f} s"
+    return f"phase {span}: {rate}{f' ({status})' if status else ''}"
 
 
 def heart_rate_line(entry: dict[str, Any]) -> str:
