@@ -32,7 +32,7 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -53,6 +53,7 @@ from accuracy import (  # noqa: E402  (a sibling script, not a package)
 )
 
 from rrmon.config import Modality  # noqa: E402
+from rrmon.simulate.cameras import Camera  # noqa: E402
 from rrmon.simulate.randomize import SPLITS, Variation, draw, seeds, split_of  # noqa: E402
 from rrmon.simulate.scenario import SIMULATOR_VERSION  # noqa: E402
 
@@ -157,30 +158,49 @@ def video_for(cell: dict, videos: Path) -> tuple[Path, dict]:
     return path, json.loads(side.read_text())
 
 
-def empty_room(path: Path, cell: dict, var: Variation) -> dict:
-    """The split's room with nobody in it, through the same sensor, optics, shake and
-    encoder as the other videos (the simulator needs a subject, so assembled here)."""
+def room_frames(
+    cell: dict,
+    var: Variation,
+    distance_m: float = 3.0,
+    pitch_rad: float = -0.05,
+    resolution: tuple[int, int] | None = RESOLUTION,
+) -> tuple[Camera, Iterator[np.ndarray]]:
+    """The camera and the I420 frames of the cell's room with nobody in it, through the
+    same sensor, optics, shake and encoder settings as the other videos (the simulator
+    needs a subject, so assembled here); ``distance_m`` and ``pitch_rad`` place the wall
+    as a subject's video at that distance would (``benchmarks/departure.py``)."""
     from rrmon.simulate.background import ROOMS, render_background
     from rrmon.simulate.cameras import camera_for
-    from rrmon.simulate.encode import CRF, H264Writer
     from rrmon.simulate.motion import exposed_shake
     from rrmon.simulate.render import Renderer
     from rrmon.simulate.sensors import ENVIRONMENTS, light_track, sensor_layers
 
     mod, seed = Modality(cell["modality"]), cell["seed"]
-    cam = camera_for(mod).with_output(RESOLUTION, FPS)
+    cam = camera_for(mod).with_output(resolution, FPS)
     env = ENVIRONMENTS[ENV[mod.value]]
     room = ROOMS[var.room] if var.room else None
-    back = render_background(cam, 3.0, -0.05, env.outdoor, env.daylight, seed, room)
+    back = render_background(cam, distance_m, pitch_rad, env.outdoor, env.daylight, seed, room)
     layers = var.layers(sensor_layers(cam, [], back, env, seed), cam, seed)
     times = np.arange(int(cell["duration_s"] * FPS)) / FPS
-    gain, noise, exposure = light_track(cam, env, times, None, 3.0, layers.gain)
+    gain, noise, exposure = light_track(cam, env, times, None, distance_m, layers.gain)
     shake = exposed_shake(times, exposure, cam.focal_px, cam.quadruped, seed)
     renderer = Renderer(cam, [], layers, seed, [])
+    frames = (
+        renderer.render([], [], shake[i], float(gain[i]), float(noise[i]))
+        for i in range(times.size)
+    )
+    return cam, frames
+
+
+def empty_room(path: Path, cell: dict, var: Variation) -> dict:
+    """The split's room with nobody in it (``room_frames``), written as the cell's video."""
+    from rrmon.simulate.encode import CRF, H264Writer
+
+    cam, frames = room_frames(cell, var)
     tmp = path.with_suffix(".part.mp4")
     with H264Writer(tmp, cam.width, cam.height, FPS, crf=var.crf or CRF) as writer:
-        for i in range(times.size):
-            writer.write(renderer.render([], [], shake[i], float(gain[i]), float(noise[i])))
+        for frame in frames:
+            writer.write(frame)
     tmp.replace(path)
     truth = {"truth": {"expected_rr_bpm": None, "phase": [], "rate_bpm": []}}
     path.with_suffix(".json").write_text(json.dumps({**truth, "variation": asdict(var)}))
