@@ -226,6 +226,7 @@ class Engine:
         self.shape: tuple[int, int] | None = None
         self._series: dict[int, Series] = {}  # by id() of each tracked subject
         self._dt: deque[float] = deque(maxlen=_DT_SAMPLES)  # recent sample times
+        self._dt_median: float | None = None  # their median interval (``_frame_dt``)
         self._next_window = 0
         self._min_dt = 0.999 / profile.window.max_fps  # every other frame of 2 × max_fps
         self.on_sample: Callable[[float, np.ndarray], None] | None = None  # taps every row
@@ -288,6 +289,7 @@ class Engine:
                     continue
                 if subject is primary:
                     self._dt.append(t)
+                    self._dt_median = None
                     if self.on_sample is not None:
                         self.on_sample(t, row)
         if self.pulse is not None and self.modality != Modality.THERMAL:
@@ -466,9 +468,12 @@ class Engine:
         return out
 
     def _frame_dt(self) -> float:
-        if len(self._dt) >= 2:
-            return float(np.median(np.diff(self._dt)))
-        return 1.0 / 30.0
+        """The median interval of the recent samples (1/30 s before two), computed once
+        per new sample: the clock and ego-motion ask for it every frame."""
+        if self._dt_median is None:
+            dt = float(np.median(np.diff(self._dt))) if len(self._dt) >= 2 else 1.0 / 30.0
+            self._dt_median = dt
+        return self._dt_median
 
     def _warn(self, message: str) -> None:
         if message not in self.warnings:
