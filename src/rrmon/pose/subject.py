@@ -266,12 +266,22 @@ class Subject:
         frame: Frame | None = None,
     ) -> None:
         """A detection placed the subject: the ROI moves only when they really have.
-        ``frame`` (the frame pose looked at) keeps how the person's box looks, for
-        ``missed`` to compare with (``rrmon.pose.appearance``)."""
+
+        ``frame`` (the frame pose looked at, given for a detection in the upright view
+        of the frame itself) keeps how the person's box looks, for ``missed`` to compare
+        with (``rrmon.pose.appearance``). The turned and cropped passes are where a pose
+        model's phantoms come from (issue 31, item 5), and the mean of the last frames
+        still shows a person who left within it: a snapshot of either could keep an
+        empty room's "person" in view, so such a detection keeps the last direct
+        snapshot, and drops it where it moves the ROI (the snapshot's place is not
+        theirs).
+        """
         self.seen(t)
         if frame is not None:
             self.appearance = snapshot(frame, person.box)
         if force or self.roi is None or box_iou(self.roi, roi.box) < move_iou:
+            if frame is None:
+                self.appearance = None
             self.record.found(person, roi, rgb, how, pose_pass)
             self.px_per_m = roi.px_per_m
             self.record.people = people  # every face in the saved frame gets blurred

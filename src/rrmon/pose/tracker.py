@@ -70,6 +70,7 @@ from rrmon.motion.map import (
     motion_grid,
     motion_map,
 )
+from rrmon.pose.appearance import changed
 from rrmon.pose.passes import UPRIGHT, PassOutcome, chain, find_subject
 from rrmon.pose.roi import ChestRoi, RoiFailure, box_iou, chest_roi
 from rrmon.pose.subject import MOTION_MAP, Subject
@@ -124,6 +125,7 @@ class Tracker:
 
             self._identities = Identities(cfg)
         self._next_detect = 0.0
+        self._next_look = 0.0  # when the people's places are compared with their snapshots
         self._next_passes = 0.0  # when the extra passes may run again while nothing is found
         self._last_pass: str | None = None
         self._motion_grid: MotionGrid | None = None
@@ -152,11 +154,24 @@ class Tracker:
         if self.subject is None:
             self.subject = Subject(self.signal, frame.shape, self.model, self._measures)
         self.remember(frame)
-        if t >= self._next_detect:
+        if t >= self._next_detect or self._view_changed(frame, t):
+            self._next_look = t + RETRY_S  # a detection now: the next look a second on
             self._detect(frame, t)
         if self._mapping():
             self._map(frame, t, channel)
         return self.subject
+
+    def _view_changed(self, frame: Frame, t: float) -> bool:
+        """Whether a tracked person's place no longer looks as when pose last found them
+        (``rrmon.pose.appearance.changed``), judged every ``RETRY_S`` between
+        re-detections: then pose looks again now (a departure is noticed at once)."""
+        if t < self._next_look:
+            return False
+        self._next_look = t + RETRY_S
+        return any(
+            s.roi is not None and not s.gone and changed(s.appearance, frame)
+            for s in self.subjects()
+        )
 
     def remember(self, frame: Frame) -> None:
         """Keep ``frame`` for the detection mean (``pose.average_s``), where there is one."""
@@ -280,7 +295,8 @@ class Tracker:
         self._last_pass = outcome.pass_name
         subject.found(
             person, roi, rgb, how, label or outcome.pass_name, outcome.people, t,
-            self.cfg.roi_move_iou, force=mapped, frame=frame,
+            self.cfg.roi_move_iou, force=mapped,
+            frame=frame if outcome.pass_name == UPRIGHT and not label else None,
         )  # fmt: skip
         subject.confirmed = subject.confirmed or persists
 
@@ -335,7 +351,8 @@ class Tracker:
             if isinstance(got, ChestRoi):
                 other.misses = []
                 other.found(p, got, rgb, "tracked identity", outcome.pass_name, people, t,
-                            self.cfg.roi_move_iou, frame=frame)  # fmt: skip
+                            self.cfg.roi_move_iou,
+                            frame=frame if outcome.pass_name == UPRIGHT else None)  # fmt: skip
         for pid, other in self.others.items():
             if (
                 pid not in seen
