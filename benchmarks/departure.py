@@ -18,12 +18,8 @@ missed detections the unchanged view overruled (``rrmon.pose.appearance``).
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import re
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -33,11 +29,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from accuracy import commit_id  # noqa: E402
+from empty_room import analyse  # noqa: E402  (the same command line)
 from heldout import (  # noqa: E402
     CACHE,
     CELLS,
     FIRST_SEED,
-    PLATFORM,
     RESOLUTION,
     cell_key,
     room_frames,
@@ -95,17 +91,12 @@ def spliced(video: Path, doc: dict, cell: dict, leave_s: float) -> Path:
     return out
 
 
-def analyse(path: Path, mod: str) -> dict:
-    """The working tree's report on ``path`` through its command line."""
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "OMP_NUM_THREADS": "1"}
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "report.json"
-        cmd = [sys.executable, "-m", "rrmon", "analyze", str(path), "--json", str(out),
-               "--quiet", "--modality", mod, "--platform", PLATFORM[mod]]  # fmt: skip
-        done = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        if not out.exists():
-            raise SystemExit(f"{path.name}: exit {done.returncode}: {done.stderr[-400:]}")
-        return json.loads(out.read_text())
+def report(path: Path, mod: str) -> dict:
+    """``empty_room.analyse``'s report on ``path``; a failed analysis stops the benchmark."""
+    got = analyse(path, mod)
+    if "stderr" in got:
+        raise SystemExit(f"{path.name}: {got['status']}: {got['stderr']}")
+    return got
 
 
 def score(report: dict, leave_s: float | None) -> dict:
@@ -131,9 +122,9 @@ def main() -> None:
     rows = []
     for cell in person_cells(args.split):
         video, doc = video_for(cell, where)
-        stays = score(analyse(video, cell["modality"]), None)
-        leaves = score(analyse(spliced(video, doc, cell, args.leave_s), cell["modality"]),
-                       args.leave_s)  # fmt: skip
+        stays = score(report(video, cell["modality"]), None)
+        leaving = spliced(video, doc, cell, args.leave_s)
+        leaves = score(report(leaving, cell["modality"]), args.leave_s)
         rows.append((cell_key(cell), cell["seed"], stays, leaves))
         print(cell_key(cell), stays, leaves, flush=True)
     f = lambda v: "–" if v is None else f"{v:g}"  # noqa: E731

@@ -465,22 +465,23 @@ def phase_rows(session: dict, row: dict, tolerance_bpm: float = 2.0) -> list[dic
             continue
         err = abs(p["rr_bpm"] - float(np.mean(seg)))
         out.append({"split": session["split"], "err": err, "ci": p["rr_ci_bpm"],
-                    "ok": p["status"] == "ok", "one": p["windows"] == 1})  # fmt: skip
+                    "ok": p["status"] == "ok", "short": p["windows"] < 4})  # fmt: skip
     return out
 
 
 def phase_table(rows: list[dict], sessions: list[dict]) -> list[str]:
     """Coverage and status of the phases' intervals per split (``phase_rows``)."""
-    lines = ["| split | phases | covered | `ok` | `ok` more than 2 BPM off | of one window "
+    lines = ["| split | phases | covered | `ok` | `ok` more than 2 BPM off | of 1–3 windows "
              "(more than 2 BPM off) |", "|---|---|---|---|---|---|"]  # fmt: skip
     every = [p for r, s in zip(rows, sessions, strict=True) for p in phase_rows(s, r)]
     for split in (*SPLITS, "moving"):
         sel = [p for p in every if p["split"] == split and p["ci"] is not None]
         ok = [p for p in sel if p["ok"]]
-        one = [p for p in sel if p["one"]]
+        short = [p for p in sel if p["short"]]
         lines.append(
             f"| {split} | {len(sel)} | {_cov(covered(sel))} | {len(ok)} | "
-            f"{sum(p['err'] > 2.0 for p in ok)} | {len(one)} ({sum(p['err'] > 2.0 for p in one)}) |"
+            f"{sum(p['err'] > 2.0 for p in ok)} | {len(short)} "
+            f"({sum(p['err'] > 2.0 for p in short)}) |"
         )
     return lines
 
@@ -649,8 +650,9 @@ def summarize(rows: list[dict], model: U.ErrorModel, meta: dict, path: list) -> 
         "## Phases",
         "",
         "Each phase (a span of consistent breathing, `phases` in the report) against the mean "
-        "true rate over its breathing seconds; `ok` within 2 BPM and backed by two windows or "
-        "more (`aggregate.CONFIRMING_WINDOWS`).",
+        "true rate over its breathing seconds; `ok` within 2 BPM and over 30 s of windows or "
+        "more (two windows' length, `aggregate.CONFIRMING_WINDOWS`; 15 s windows every 5 s: "
+        "four windows).",
         "",
         *phase_table(rows, sessions),
         "",

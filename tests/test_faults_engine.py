@@ -193,25 +193,6 @@ def test_subject_leaving_the_view_rejects_the_windows_after() -> None:
     assert report["pose"]["misses_kept"] == 0
 
 
-def test_a_departure_right_after_a_detection_is_noticed_at_once_not_at_the_next() -> None:
-    """Re-detection runs every ``pose.redetect_s`` (10 s) while the subject is found; the
-    view at their place is compared every second, and its change makes pose look now."""
-    pose = ScriptedPose([person()])
-    engine = Engine(PROFILE, Modality.RGB, pose=pose)
-
-    def leaving_after_a_detection():
-        for f in frames(60.0):
-            if f.t >= 21.0:  # a detection ran at ~20 s; the next would be ~10 s later
-                pose.people = []
-                f = empty_room(f.t)
-            yield f
-
-    report = report_of(engine, run(leaving_after_a_detection(), engine))
-    (gone,) = [w for w in report["warnings"] if "left the view" in w]
-    assert 21.0 <= float(gone.split("t=")[1].split(" s")[0]) <= 22.5
-    assert all(w["reason"] == "subject_lost" for w in report["windows"] if w["end_s"] > 22.0)
-
-
 def test_a_person_the_detector_misses_but_the_view_still_shows_is_not_lost() -> None:
     """A thermal or far subject the pose model finds only now and then: the misses are
     the detector's, the scene at their place is unchanged (``rrmon.pose.appearance``)."""

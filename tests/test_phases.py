@@ -84,6 +84,15 @@ def test_every_phase_carries_an_interval_and_a_status() -> None:
     assert second["rr_ci_bpm"] == 0.8 and second["status"] == "uncertain"
 
 
+def test_two_overlapping_windows_are_not_yet_two_measurements() -> None:
+    # 2–22 s: the two windows share 10 of their 15 s, and the sway or drift in them
+    two = [_with_ci(_window(i, 10.2), 0.6) for i in range(2)]
+    assert phases(two)[0]["status"] == "uncertain"
+    # 2–32 s: two windows' length of samples, an independent second measurement
+    four = [_with_ci(_window(i, 10.2), 0.6) for i in range(4)]
+    assert phases(four)[0]["status"] == "ok"
+
+
 def test_a_phase_wider_than_the_tolerance_is_uncertain() -> None:
     windows = [_with_ci(_window(i, 15.0), 3.5) for i in range(4)]  # 3.5 / √2 = 2.47
     assert phases(windows)[0]["rr_ci_bpm"] == 2.47

@@ -25,7 +25,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rrmon.breathing.presence import ABSENT, UNKNOWN, Event
-from rrmon.breathing.uncertainty import combine, covered, minute_ci, session_ci
+from rrmon.breathing.uncertainty import (
+    combine,
+    covered,
+    independent_windows,
+    minute_ci,
+    session_ci,
+)
 from rrmon.breathing.window import WindowResult
 from rrmon.signal.reasons import Reason
 
@@ -398,7 +404,12 @@ def _without(span: tuple[float, float], apneas: Sequence[tuple[float, float]]) -
     return pieces
 
 
-CONFIRMING_WINDOWS = 2  # a phase's rate is ok only when this many windows back it
+CONFIRMING_WINDOWS = 2.0  # a phase is ok only over this many independent windows' time
+
+
+def _window_s(windows: Sequence[WindowResult]) -> float:
+    """The windows' median length (s)."""
+    return float(np.median([w.end_s - w.start_s for w in windows]))
 
 
 def phases(
@@ -424,11 +435,17 @@ def phases(
     square root of the independent windows, never narrower than their spread), and a
     ``status`` (``rate_status``: ``ok`` within ``ok_tolerance_bpm``, else ``uncertain``).
     A phase covers its span by its own windows, so no unseen time widens it; but a phase
-    of one window is ``uncertain`` whatever its interval: its rate is not yet confirmed by
-    a second window (``CONFIRMING_WINDOWS``), and a lone window between phases is where a
-    harmonic the cross-window check had nothing to correct against shows (over one seed
-    of every simulator cell, 3 of 19 one-window phases were more than 2 BPM off, none of
-    35 longer ones).
+    whose windows cover less than two windows' length (``CONFIRMING_WINDOWS``
+    independent windows, ``rrmon.breathing.uncertainty.independent_windows``: overlapping
+    windows share their samples and their errors), 30 s with 15 s windows, is
+    ``uncertain`` whatever its interval. A medic counts breaths for 30 s at least (30 s
+    doubled; NEWS2, Royal College of Physicians 2017, asks for a full minute), and a
+    shorter span is no independent second measurement: a lone window between phases is
+    where a harmonic the cross-window check had nothing to correct against shows, and two
+    neighbours sharing 10 s share the sway that made a rate at the band's lower edge.
+    Measured by benchmarks/intervals.py (its phases table): on the held-out split, one
+    ``ok`` phase in 79 was more than 2 BPM off under a two-window rule, none in 29 under
+    this one.
 
     Examples
     --------
@@ -465,13 +482,10 @@ def phases(
     out: list[dict] = []
     for run, (start, end) in zip(runs, spans, strict=True):
         rr = aggregate_rr(run)
-        ci = combine(
-            rr,
-            [w.rr_bpm for w in run if w.rr_bpm is not None],
-            [w.sqi for w in run],
-            [w.rr_ci_bpm for w in run],
-            [(w.start_s, w.end_s) for w in run],
-        )
+        own = [(w.start_s, w.end_s) for w in run]
+        rates = [w.rr_bpm for w in run if w.rr_bpm is not None]
+        ci = combine(rr, rates, [w.sqi for w in run], [w.rr_ci_bpm for w in run], own)
+        confirmed = independent_windows(own, _window_s(run)) >= CONFIRMING_WINDOWS
         for lo, hi in _without((start, end), apneas):
             out.append(
                 {
@@ -479,11 +493,7 @@ def phases(
                     "end_s": round(hi, 3),
                     "rr_bpm": None if rr is None else round(rr, 2),
                     "rr_ci_bpm": None if ci is None else round(ci, 2),
-                    "status": (
-                        rate_status(rr, ci, ok_tolerance_bpm)
-                        if len(run) >= CONFIRMING_WINDOWS
-                        else rate_status(rr, None, ok_tolerance_bpm)
-                    ),
+                    "status": rate_status(rr, ci if confirmed else None, ok_tolerance_bpm),
                     "windows": sum(1 for w in run if w.start_s < hi and w.end_s > lo),
                 }
             )

@@ -21,10 +21,9 @@ three quarters of their variance (r² ≥ 0.75), which a body and the wall behin
 it stood do not. A view the comparison cannot judge (a box under 4 pixels, a flat patch)
 is no evidence either way, and the miss counts as before.
 
-The comparison also runs between re-detections, once a second (``Tracker``): where the
-view at a person's place has changed, pose looks again at once rather than up to
-``pose.redetect_s`` later, so a departure is confirmed within a few seconds and the chest
-that went quiet because nobody is there is not taken for an apnea.
+Only a detection in the upright view of the frame itself leaves a snapshot
+(``Subject.found``): the turned and cropped passes are where phantoms come from, and the
+mean of recent frames still shows a person who just left.
 """
 
 from __future__ import annotations
@@ -100,16 +99,6 @@ def similarity(seen: Appearance, frame: Frame) -> float | None:
         return None
     score = cv2.matchTemplate(view, seen.patch, cv2.TM_CCOEFF_NORMED)
     return float(np.nanmax(score)) if np.isfinite(score).any() else None
-
-
-def changed(seen: Appearance | None, frame: Frame) -> bool:
-    """Whether ``frame`` plainly no longer shows the person's box as ``seen``: both views
-    judged, and the best match below ``SAME_VIEW_NCC`` (the ``Tracker`` then looks again
-    at once instead of at its next re-detection)."""
-    if seen is None:
-        return False
-    score = similarity(seen, frame)
-    return score is not None and score < SAME_VIEW_NCC
 
 
 def unchanged(seen: Appearance | None, frame: Frame) -> bool:

@@ -70,7 +70,6 @@ from rrmon.motion.map import (
     motion_grid,
     motion_map,
 )
-from rrmon.pose.appearance import changed
 from rrmon.pose.passes import UPRIGHT, PassOutcome, chain, find_subject
 from rrmon.pose.roi import ChestRoi, RoiFailure, box_iou, chest_roi
 from rrmon.pose.subject import MOTION_MAP, Subject
@@ -125,7 +124,6 @@ class Tracker:
 
             self._identities = Identities(cfg)
         self._next_detect = 0.0
-        self._next_look = 0.0  # when the people's places are compared with their snapshots
         self._next_passes = 0.0  # when the extra passes may run again while nothing is found
         self._last_pass: str | None = None
         self._motion_grid: MotionGrid | None = None
@@ -154,24 +152,11 @@ class Tracker:
         if self.subject is None:
             self.subject = Subject(self.signal, frame.shape, self.model, self._measures)
         self.remember(frame)
-        if t >= self._next_detect or self._view_changed(frame, t):
-            self._next_look = t + RETRY_S  # a detection now: the next look a second on
+        if t >= self._next_detect:
             self._detect(frame, t)
         if self._mapping():
             self._map(frame, t, channel)
         return self.subject
-
-    def _view_changed(self, frame: Frame, t: float) -> bool:
-        """Whether a tracked person's place no longer looks as when pose last found them
-        (``rrmon.pose.appearance.changed``), judged every ``RETRY_S`` between
-        re-detections: then pose looks again now (a departure is noticed at once)."""
-        if t < self._next_look:
-            return False
-        self._next_look = t + RETRY_S
-        return any(
-            s.roi is not None and not s.gone and changed(s.appearance, frame)
-            for s in self.subjects()
-        )
 
     def remember(self, frame: Frame) -> None:
         """Keep ``frame`` for the detection mean (``pose.average_s``), where there is one."""
