@@ -350,7 +350,7 @@ def window_warnings(windows: Sequence[WindowResult], band_bpm: tuple[float, floa
     ``below_band`` window is no sign of it where an accepted window sharing more than half
     its seconds (its neighbour 5 s before or after) measured breathing in the band: those
     seconds breathed at that rate (the one window's spectrum was fooled by sway or drift).
-    Over the simulator's tune and held-out videos (four seeds of every cell), 8 of the 26
+    Over the simulator's tune and held-out videos (four seeds of every cell), 9 of the 30
     videos that warned did so only from such windows, among them subjects breathing 16,
     20 and 32 BPM whose sessions were ``ok``.
 
