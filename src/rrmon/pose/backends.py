@@ -62,6 +62,21 @@ def load_pose(cfg: PoseConfig) -> PoseEstimator:
     return _cached(cfg.model, cfg.device, cfg.imgsz, cfg.min_person_conf)
 
 
+def _import_onnx_runtime() -> None:
+    """Import the CPU backend and its runtime in the calling thread, before the warm-up
+    thread starts: that thread then only builds and runs the model. A Ctrl-C that lands
+    while two threads import at once can be swallowed by CPython's module-lock
+    bookkeeping ("Exception ignored in ... _get_module_lock") and leave the other import
+    waiting for good: a run interrupted at that moment hung instead of exiting 130
+    (tests/test_cli_exit_codes.py, once in three full runs under load). The import costs
+    the main thread a fraction of a second; the model's load and first inference, the
+    slow part, still overlap with opening the input."""
+    import rrmon.pose.onnx_backend as backend
+
+    if backend.default_runtime() == "onnxruntime":
+        import onnxruntime  # noqa: F401
+
+
 class WarmingPose:
     """The configured pose estimator, loaded and warmed up on a background thread.
 
@@ -78,6 +93,8 @@ class WarmingPose:
 
     def __init__(self, cfg: PoseConfig) -> None:
         self.name = Path(resolve_weights(cfg.model, cfg.device)).name  # errors a user can fix
+        if choose_backend(cfg.model, cfg.device) != "ultralytics":
+            _import_onnx_runtime()
         self._pose: PoseEstimator | None = None
         self._error: BaseException | None = None
         self._thread = start_worker(self._load, cfg, name="rrmon-pose-warm-up")
