@@ -24,6 +24,7 @@ that way.
 
 from __future__ import annotations
 
+import os
 import queue
 import signal
 import threading
@@ -49,19 +50,44 @@ STOP_SIGNALS = tuple(
 _received: list[int] = []  # the stop signals seen, in order (SIGINT is not recorded)
 
 
-def _stop(signum: int, _frame: FrameType | None) -> None:
-    _received.append(signum)
+REDELIVER_S = 0.05  # a stop signal that arrived inside an import comes again this much later
+
+
+def _importing(frame: FrameType | None) -> bool:
+    """Whether the interrupted code runs inside an import (CPython's import machinery)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _stop(signum: int, frame: FrameType | None) -> None:
+    """End the run as Ctrl-C does: ``KeyboardInterrupt``, the signal kept (not SIGINT's).
+
+    A ``KeyboardInterrupt`` raised inside an import can be swallowed by CPython's
+    module-lock bookkeeping ("Exception ignored in ... _get_module_lock") and leave
+    another thread's import of the same module waiting for good: the run then hangs
+    instead of stopping (seen in tests/test_cli_exit_codes.py under load). Such a signal
+    is sent again ``REDELIVER_S`` later, until it lands outside an import.
+    """
+    if _importing(frame):
+        threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
+        return
+    if signum != signal.SIGINT:
+        _received.append(signum)
     raise KeyboardInterrupt
 
 
 def install_stop_handlers() -> dict[int, Any]:
-    """SIGTERM and SIGHUP raise ``KeyboardInterrupt`` as Ctrl-C does; returns the old ones.
+    """Ctrl-C, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` (``_stop``); returns the old
+    handlers.
 
     Only in the main thread (where Python runs signal handlers); elsewhere nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         return {}
-    return {s: signal.signal(s, _stop) for s in STOP_SIGNALS if s != signal.SIGINT}
+    return {s: signal.signal(s, _stop) for s in STOP_SIGNALS}
 
 
 def restore_handlers(previous: dict[int, Any]) -> None:
