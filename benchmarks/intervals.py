@@ -265,7 +265,7 @@ def session_rows(row: dict, model: U.ErrorModel) -> dict:
         "minute_err": None if minute is None or minute.rr_bpm is None or m_true is None
         else abs(minute.rr_bpm - m_true),
         "reported_minute_ci": rep.get("rr_60s_ci_bpm"),
-        "win": wins,
+        "win": wins, "rebuilt": (windows, events),
     }  # fmt: skip
 
 
@@ -451,12 +451,12 @@ def session_table(sessions: list[dict]) -> list[str]:
 
 
 def phase_rows(session: dict, row: dict, tolerance_bpm: float = 2.0) -> list[dict]:
-    """The row's phases (``rrmon.breathing.aggregate.phases`` over its windows with their
-    re-evaluated intervals), each against the mean true rate over its breathing seconds;
-    none where the subject does not breathe."""
+    """The row's phases (``rrmon.breathing.aggregate.phases`` over the session's rebuilt
+    windows, with their re-evaluated intervals), each against the mean true rate over its
+    breathing seconds; none where the subject does not breathe."""
     if not breathes(row):
         return []
-    windows, events = rebuilt(row, [w["ci"] for w in session["win"]])
+    windows, events = session["rebuilt"]
     rate = row["truth"]["truth"]["rate_bpm"]
     out = []
     for p in phases(windows, events=events, ok_tolerance_bpm=tolerance_bpm):

@@ -407,11 +407,6 @@ def _without(span: tuple[float, float], apneas: Sequence[tuple[float, float]]) -
 CONFIRMING_WINDOWS = 2.0  # a phase is ok only over this many independent windows' time
 
 
-def _window_s(windows: Sequence[WindowResult]) -> float:
-    """The windows' median length (s)."""
-    return float(np.median([w.end_s - w.start_s for w in windows]))
-
-
 def phases(
     windows: Sequence[WindowResult],
     tolerance: float = 0.15,
@@ -485,7 +480,8 @@ def phases(
         own = [(w.start_s, w.end_s) for w in run]
         rates = [w.rr_bpm for w in run if w.rr_bpm is not None]
         ci = combine(rr, rates, [w.sqi for w in run], [w.rr_ci_bpm for w in run], own)
-        confirmed = independent_windows(own, _window_s(run)) >= CONFIRMING_WINDOWS
+        length = float(np.median([b - a for a, b in own]))
+        confirmed = independent_windows(own, length) >= CONFIRMING_WINDOWS
         for lo, hi in _without((start, end), apneas):
             out.append(
                 {

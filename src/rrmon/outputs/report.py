@@ -200,7 +200,8 @@ def person_report(
     rec = subject.record
     person = rec.person
     breathing = log.breathing
-    minute = minute_fields(log, 2.0 if tolerance_bpm is None else tolerance_bpm)
+    tolerance = 2.0 if tolerance_bpm is None else tolerance_bpm
+    minute = minute_fields(log, tolerance)
     return {
         "id": subject.track_id,
         "box": [round(float(v), 1) for v in person.box] if person is not None else None,
@@ -213,11 +214,7 @@ def person_report(
         **minute,
         **(heart_rate_fields(log.pulse_windows(subject.track_id)) if hr else {}),
         "events": [e.to_dict() for e in log.events],
-        "phases": phases(
-            log.windows,
-            events=log.events,
-            ok_tolerance_bpm=2.0 if tolerance_bpm is None else tolerance_bpm,
-        ),
+        "phases": phases(log.windows, events=log.events, ok_tolerance_bpm=tolerance),
         "valid_window_fraction": round(log.valid_fraction, 4),
         "windows": [w.to_dict() for w in log.windows],
     }

@@ -256,8 +256,10 @@ class Tracker:
         rec.detections += 1
         rec.inferences += outcome.inferences
         person, how, roi = outcome.person, outcome.how, outcome.roi
+        # a snapshot only from the upright view of the frame itself (Subject.found)
+        direct = frame if outcome.pass_name == UPRIGHT and not label else None
         if self._identities is not None:
-            person, roi = self._everyone(outcome, rgb, frame, t)
+            person, roi = self._everyone(outcome, rgb, frame, t, direct)
         interval = self.cfg.redetect_s if self.cfg.redetect_s > 0 else math.inf
         self._next_detect = t + (interval if subject.roi is not None else min(interval, RETRY_S))
         if person is None:
@@ -280,8 +282,7 @@ class Tracker:
         self._last_pass = outcome.pass_name
         subject.found(
             person, roi, rgb, how, label or outcome.pass_name, outcome.people, t,
-            self.cfg.roi_move_iou, force=mapped,
-            frame=frame if outcome.pass_name == UPRIGHT and not label else None,
+            self.cfg.roi_move_iou, force=mapped, frame=direct,
         )  # fmt: skip
         subject.confirmed = subject.confirmed or persists
 
@@ -297,7 +298,12 @@ class Tracker:
         return np.clip(total / len(self._recent) + 0.5, 0, 255).astype(np.uint8)
 
     def _everyone(
-        self, outcome: PassOutcome, rgb: np.ndarray, frame: Frame, t: float
+        self,
+        outcome: PassOutcome,
+        rgb: np.ndarray,
+        frame: Frame,
+        t: float,
+        direct: Frame | None,
     ) -> tuple[Person | None, ChestRoi | RoiFailure]:
         """Identities for everyone the pass found (``pose.people: all``); the primary's.
 
@@ -336,8 +342,7 @@ class Tracker:
             if isinstance(got, ChestRoi):
                 other.misses = []
                 other.found(p, got, rgb, "tracked identity", outcome.pass_name, people, t,
-                            self.cfg.roi_move_iou,
-                            frame=frame if outcome.pass_name == UPRIGHT else None)  # fmt: skip
+                            self.cfg.roi_move_iou, frame=direct)  # fmt: skip
         for pid, other in self.others.items():
             if (
                 pid not in seen
